@@ -1,0 +1,326 @@
+//! The vectorised environment interface: the one contract between environments and learners.
+//!
+//! It plays the role gymnasium's `VectorEnv` plays for Stable-Baselines3: spaces, a batched
+//! `reset`, and a batched `step` that returns rewards, `terminated` and `truncated` apart, and
+//! the final observation of every episode that ended (so a learner can bootstrap truncations).
+//!
+//! Conventions (fixed, documented once here):
+//! - **Auto-reset is same-step** (gymnasium's `AutoresetMode.SAME_STEP`): when env `i` ends
+//!   in a step, that step's `obs` row `i` is already the first observation of its next
+//!   episode, and `final_obs` row `i` holds the last observation of the one that ended.
+//! - **Observations are typed, not flattened**: a batch has one `f32` buffer and one `u8`
+//!   buffer, each `num_envs` rows long; an [`ObsSpec`] says which named part lives where.
+//!   Images stay `u8` (0–255) end to end; scaling to [0, 1] is the network's job.
+//!   [`ObsSpec::flatten_row`] gives gymnasium's `FlattenObservation` vector when one is needed.
+//! - **Buffers are owned by the env** and reused every step: `step` returns a borrow, so the
+//!   hot loop allocates nothing.
+
+use serde::{Deserialize, Serialize};
+
+/// The element type of an observation part.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObsDtype {
+    U8,
+    F32,
+}
+
+/// One named part of an observation (e.g. `LIDAR`, `STEREO_CAMERAS`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObsPart {
+    /// The DeepRacer sensor name (`LIDAR`, `STEREO_CAMERAS`, `FRONT_FACING_CAMERA`, …) or a
+    /// plain name for other envs (`state` for CartPole).
+    pub name: String,
+    pub dtype: ObsDtype,
+    /// Row-major shape of one env's part: `[64]`, `[2, 120, 160]` (channels, height, width).
+    pub shape: Vec<usize>,
+    /// Offset of this part inside one env's row of the buffer of its dtype.
+    pub offset: usize,
+    /// Bounds of the values, as in a gymnasium `Box`.
+    pub low: f32,
+    pub high: f32,
+}
+
+impl ObsPart {
+    /// Number of elements in one env's part.
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The layout of one env's observation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObsSpec {
+    /// Parts in flattening order (for DeepRacer: `LIDAR` first, then the camera).
+    pub parts: Vec<ObsPart>,
+    /// Length of one env's row in the `f32` buffer.
+    pub f32_len: usize,
+    /// Length of one env's row in the `u8` buffer.
+    pub u8_len: usize,
+}
+
+impl ObsSpec {
+    /// Builds a spec from (name, dtype, shape, low, high), assigning offsets in order.
+    pub fn new(parts: &[(&str, ObsDtype, Vec<usize>, f32, f32)]) -> Self {
+        let mut f32_len = 0;
+        let mut u8_len = 0;
+        let parts = parts
+            .iter()
+            .map(|(name, dtype, shape, low, high)| {
+                let len: usize = shape.iter().product();
+                let slot = match dtype {
+                    ObsDtype::F32 => &mut f32_len,
+                    ObsDtype::U8 => &mut u8_len,
+                };
+                let offset = *slot;
+                *slot += len;
+                ObsPart {
+                    name: name.to_string(),
+                    dtype: *dtype,
+                    shape: shape.clone(),
+                    offset,
+                    low: *low,
+                    high: *high,
+                }
+            })
+            .collect();
+        ObsSpec { parts, f32_len, u8_len }
+    }
+
+    /// The part with this name.
+    pub fn part(&self, name: &str) -> Option<&ObsPart> {
+        self.parts.iter().find(|p| p.name == name)
+    }
+
+    /// Length of gymnasium's flattened vector (38 464 for stereo + LiDAR).
+    pub fn flat_len(&self) -> usize {
+        self.f32_len + self.u8_len
+    }
+
+    /// Appends env `row`'s observation to `out` as one `f32` vector, parts in spec order,
+    /// each part row-major, `u8` values as 0–255 floats: gymnasium `FlattenObservation`.
+    pub fn flatten_row(&self, batch: &ObsBatch, row: usize, out: &mut Vec<f32>) {
+        let f = batch.f32_row(row);
+        let u = batch.u8_row(row);
+        for p in &self.parts {
+            match p.dtype {
+                ObsDtype::F32 => out.extend_from_slice(&f[p.offset..p.offset + p.len()]),
+                ObsDtype::U8 => out.extend(u[p.offset..p.offset + p.len()].iter().map(|&v| v as f32)),
+            }
+        }
+    }
+}
+
+/// A batch of observations, one row per env, in the layout of an [`ObsSpec`].
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ObsBatch {
+    pub num_envs: usize,
+    pub f32_len: usize,
+    pub u8_len: usize,
+    /// `num_envs × f32_len` values, row-major.
+    pub f32_data: Vec<f32>,
+    /// `num_envs × u8_len` values, row-major.
+    pub u8_data: Vec<u8>,
+}
+
+impl ObsBatch {
+    /// A zeroed batch for `num_envs` envs of this spec.
+    pub fn zeros(spec: &ObsSpec, num_envs: usize) -> Self {
+        ObsBatch {
+            num_envs,
+            f32_len: spec.f32_len,
+            u8_len: spec.u8_len,
+            f32_data: vec![0.0; num_envs * spec.f32_len],
+            u8_data: vec![0; num_envs * spec.u8_len],
+        }
+    }
+    pub fn f32_row(&self, i: usize) -> &[f32] {
+        &self.f32_data[i * self.f32_len..(i + 1) * self.f32_len]
+    }
+    pub fn u8_row(&self, i: usize) -> &[u8] {
+        &self.u8_data[i * self.u8_len..(i + 1) * self.u8_len]
+    }
+    pub fn f32_row_mut(&mut self, i: usize) -> &mut [f32] {
+        &mut self.f32_data[i * self.f32_len..(i + 1) * self.f32_len]
+    }
+    pub fn u8_row_mut(&mut self, i: usize) -> &mut [u8] {
+        &mut self.u8_data[i * self.u8_len..(i + 1) * self.u8_len]
+    }
+    /// Copies row `j` of `other` into row `i` of `self`.
+    pub fn copy_row_from(&mut self, i: usize, other: &ObsBatch, j: usize) {
+        self.f32_row_mut(i).copy_from_slice(other.f32_row(j));
+        self.u8_row_mut(i).copy_from_slice(other.u8_row(j));
+    }
+}
+
+/// The action space of every env in a vector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum ActionSpec {
+    /// `Discrete(n)`: one `i64` index per env.
+    Discrete { n: usize },
+    /// `Box(low, high, (dim,))`: `dim` `f32` values per env. Environments clip to the bounds;
+    /// a learner samples unclipped and keeps the unclipped log-probability.
+    Continuous { low: Vec<f32>, high: Vec<f32> },
+}
+
+impl ActionSpec {
+    /// Values per env in an action batch (1 for discrete).
+    pub fn dim(&self) -> usize {
+        match self {
+            ActionSpec::Discrete { .. } => 1,
+            ActionSpec::Continuous { low, .. } => low.len(),
+        }
+    }
+}
+
+/// One step's actions for every env.
+#[derive(Debug, Clone, Copy)]
+pub enum Actions<'a> {
+    /// One index per env.
+    Discrete(&'a [i64]),
+    /// `num_envs × dim` values, row-major.
+    Continuous(&'a [f32]),
+}
+
+/// Summary of one finished episode, reported in the step it ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeSummary {
+    pub env_index: usize,
+    /// Sum of rewards (gymnasium `RecordEpisodeStatistics` `r`).
+    pub episode_return: f64,
+    /// Steps taken (`l`).
+    pub length: u64,
+    /// Whether it ended by termination (else truncation).
+    pub terminated: bool,
+    /// Env-specific scalars under stable names, e.g. `progress`, `crashed`, `off_track`,
+    /// `completed`, `lap_time` for the racing env. Learners log their means.
+    pub metrics: Vec<(&'static str, f64)>,
+}
+
+/// Why a step could not be taken. The env's state is unchanged when this is returned.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EnvError {
+    #[error("env {env}: {reason}")]
+    InvalidAction { env: usize, reason: String },
+    #[error("action batch has {got} values; expected {expected} ({num_envs} envs × {dim})")]
+    ActionBatchSize {
+        got: usize,
+        expected: usize,
+        num_envs: usize,
+        dim: usize,
+    },
+    #[error("{0} actions given to an env with a {1} action space")]
+    WrongActionKind(&'static str, &'static str),
+}
+
+/// What one batched step returns. All vectors have `num_envs` entries.
+#[derive(Debug, Clone, Default)]
+pub struct StepBatch {
+    /// Next observations (already reset for envs that ended: same-step auto-reset).
+    pub obs: ObsBatch,
+    pub rewards: Vec<f32>,
+    /// The episode reached a terminal state of the MDP (no bootstrap).
+    pub terminated: Vec<bool>,
+    /// The episode was cut short for a reason outside the MDP (bootstrap from `final_obs`).
+    pub truncated: Vec<bool>,
+    /// Row `i` is the last observation of the episode that ended, valid only where
+    /// `terminated[i] || truncated[i]`.
+    pub final_obs: ObsBatch,
+    /// Episodes that ended in this step.
+    pub finished: Vec<EpisodeSummary>,
+}
+
+impl StepBatch {
+    /// Buffers sized for `num_envs` envs of this spec.
+    pub fn new(spec: &ObsSpec, num_envs: usize) -> Self {
+        StepBatch {
+            obs: ObsBatch::zeros(spec, num_envs),
+            rewards: vec![0.0; num_envs],
+            terminated: vec![false; num_envs],
+            truncated: vec![false; num_envs],
+            final_obs: ObsBatch::zeros(spec, num_envs),
+            finished: Vec::new(),
+        }
+    }
+}
+
+/// N environments stepped together.
+pub trait VectorEnv {
+    fn num_envs(&self) -> usize;
+    fn observation_spec(&self) -> &ObsSpec;
+    fn action_spec(&self) -> &ActionSpec;
+    /// Starts a new episode in every env; env `i` draws its randomness from `(seed, i)`.
+    fn reset(&mut self, seed: u64) -> &ObsBatch;
+    /// Advances every env by one step.
+    fn step(&mut self, actions: Actions<'_>) -> Result<&StepBatch, EnvError>;
+}
+
+/// Checks the shape and kind of an action batch against a spec.
+pub fn check_action_batch(spec: &ActionSpec, actions: &Actions<'_>, num_envs: usize) -> Result<(), EnvError> {
+    let (got, kind) = match actions {
+        Actions::Discrete(a) => (a.len(), "discrete"),
+        Actions::Continuous(a) => (a.len(), "continuous"),
+    };
+    let space = match spec {
+        ActionSpec::Discrete { .. } => "discrete",
+        ActionSpec::Continuous { .. } => "continuous",
+    };
+    if kind != space {
+        return Err(EnvError::WrongActionKind(kind, space));
+    }
+    let expected = num_envs * spec.dim();
+    if got != expected {
+        return Err(EnvError::ActionBatchSize {
+            got,
+            expected,
+            num_envs,
+            dim: spec.dim(),
+        });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spec_offsets_and_flatten_order() {
+        let spec = ObsSpec::new(&[
+            ("LIDAR", ObsDtype::F32, vec![3], 0.15, 1.0),
+            ("STEREO_CAMERAS", ObsDtype::U8, vec![2, 1, 2], 0.0, 255.0),
+        ]);
+        assert_eq!(spec.f32_len, 3);
+        assert_eq!(spec.u8_len, 4);
+        assert_eq!(spec.flat_len(), 7);
+        let mut b = ObsBatch::zeros(&spec, 2);
+        b.f32_row_mut(1).copy_from_slice(&[0.2, 0.3, 0.4]);
+        b.u8_row_mut(1).copy_from_slice(&[1, 2, 3, 255]);
+        let mut out = Vec::new();
+        spec.flatten_row(&b, 1, &mut out);
+        assert_eq!(out, vec![0.2, 0.3, 0.4, 1.0, 2.0, 3.0, 255.0]);
+    }
+
+    #[test]
+    fn action_batch_checks() {
+        let d = ActionSpec::Discrete { n: 5 };
+        assert!(check_action_batch(&d, &Actions::Discrete(&[0, 1]), 2).is_ok());
+        assert!(matches!(
+            check_action_batch(&d, &Actions::Discrete(&[0]), 2),
+            Err(EnvError::ActionBatchSize { .. })
+        ));
+        assert!(matches!(
+            check_action_batch(&d, &Actions::Continuous(&[0.0, 0.0]), 2),
+            Err(EnvError::WrongActionKind(..))
+        ));
+        let c = ActionSpec::Continuous {
+            low: vec![-1.0; 2],
+            high: vec![1.0; 2],
+        };
+        assert!(check_action_batch(&c, &Actions::Continuous(&[0.0; 4]), 2).is_ok());
+    }
+}
