@@ -8,6 +8,8 @@
 //! Module map (each file has one job):
 //! - [`geometry`]: planar vectors, poses, oriented rectangles, ray casts.
 //! - [`track`]: track files, the centreline/border/lane lines and the simapp's queries.
+//! - [`scene`]: the objects on the track, as the sensors see them.
 pub mod geometry;
+pub mod scene;
 pub mod track;
 pub mod vector;
