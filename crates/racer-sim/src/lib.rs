@@ -9,7 +9,12 @@
 //! - [`geometry`]: planar vectors, poses, oriented rectangles, ray casts.
 //! - [`track`]: track files, the centreline/border/lane lines and the simapp's queries.
 //! - [`scene`]: the objects on the track, as the sensors see them.
+pub mod action;
+pub mod car;
+pub mod episode;
 pub mod geometry;
+pub mod params;
+pub mod reward;
 pub mod scene;
 pub mod track;
 pub mod vector;

@@ -1,0 +1,326 @@
+//! Reward functions over the AWS reward parameters, selectable by name.
+//!
+//! The paper's three functions (Table 2) share a time-trial base:
+//! `dense = 1[all wheels on track] · (0.4·c + 0.4·s + 0.2·h)` with `c = 1 − (d/(W/2))²`
+//! (clamped at 0 beyond the half-width), `s = speed / max action speed` and
+//! `h = cos(Δθ)` between the car's heading and the bearing from the model point to the next
+//! waypoint. Object avoidance adds `−2·exp(−d_obj/0.5)` (nearest obstacle centre) and `+0.1`
+//! when the car is on the other side of the centreline from the next obstacle; head-to-bot
+//! adds `−3·exp(−d_bot/0.4)` (nearest bot) and `+1` for every bot the car passes
+//! (behind → ahead along the centreline).
+//!
+//! **Clamp.** The paper clamps rewards from below at 1e-3 yet lists negative terms. We apply
+//! the clamp to the dense per-step shaping only (so proximity penalties can pull a step's
+//! shaping down to 1e-3 but not below), and add the terminal terms on top of it: `+1` on lap
+//! completion, `−10` on a crash or going off track. The overtake bonus is an event, added on
+//! top like the terminal terms.
+
+use crate::episode::EpisodeStatus;
+use crate::params::RewardParams;
+
+/// What a reward function sees each step.
+#[derive(Debug, Clone, Copy)]
+pub struct RewardInput<'a> {
+    pub params: &'a RewardParams,
+    /// How the step ended (in progress, lap complete, crashed, …).
+    pub status: EpisodeStatus,
+    /// The largest speed of the action space, to normalise `speed` to [0, 1].
+    pub max_speed: f64,
+}
+
+/// A per-env reward function. Stateful functions (overtakes) reset with the episode.
+pub trait RewardFn: Send {
+    /// The name used in configs.
+    fn name(&self) -> &'static str;
+    /// Called at the start of every episode, with the prepare step's params.
+    fn reset(&mut self, _params: &RewardParams) {}
+    /// The reward for one RUN step.
+    fn reward(&mut self, input: &RewardInput<'_>) -> f64;
+}
+
+/// Names accepted by [`make_reward_fn`].
+pub const REWARD_FUNCTIONS: &[&str] = &["time_trial", "object_avoidance", "head_to_bot", "follow_center_line"];
+
+/// Builds a reward function by its config name.
+pub fn make_reward_fn(name: &str) -> Option<Box<dyn RewardFn>> {
+    match name {
+        "time_trial" => Some(Box::new(TimeTrial)),
+        "object_avoidance" => Some(Box::new(ObjectAvoidance)),
+        "head_to_bot" => Some(Box::new(HeadToBot::default())),
+        "follow_center_line" => Some(Box::new(FollowCenterLine)),
+        _ => None,
+    }
+}
+
+/// The lower clamp of the dense shaping (paper §2.1).
+pub const DENSE_FLOOR: f64 = 1e-3;
+
+/// The time-trial shaping terms, before gating and clamping.
+fn time_trial_terms(input: &RewardInput<'_>) -> f64 {
+    let p = input.params;
+    let half = 0.5 * p.track_width;
+    let c = if half > 0.0 {
+        (1.0 - (p.distance_from_center / half).powi(2)).max(0.0)
+    } else {
+        0.0
+    };
+    let s = if input.max_speed > 0.0 {
+        (p.speed / input.max_speed).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let next = p.waypoints.get(p.closest_waypoints[1]).copied().unwrap_or([p.x, p.y]);
+    let bearing = (next[1] - p.y).atan2(next[0] - p.x);
+    let h = (p.heading.to_radians() - bearing).cos();
+    0.4 * c + 0.4 * s + 0.2 * h
+}
+
+fn terminal_terms(status: EpisodeStatus) -> f64 {
+    match status {
+        EpisodeStatus::LapComplete => 1.0,
+        EpisodeStatus::Crashed | EpisodeStatus::OffTrack => -10.0,
+        _ => 0.0,
+    }
+}
+
+fn gate(p: &RewardParams) -> f64 {
+    if p.all_wheels_on_track {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+/// Distance from the model point to the nearest object among `indices`.
+fn nearest_object(p: &RewardParams) -> Option<(usize, f64)> {
+    p.objects_location
+        .iter()
+        .enumerate()
+        .map(|(i, o)| (i, ((o[0] - p.x).powi(2) + (o[1] - p.y).powi(2)).sqrt()))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// Paper Table 2, time-trial column.
+pub struct TimeTrial;
+
+impl RewardFn for TimeTrial {
+    fn name(&self) -> &'static str {
+        "time_trial"
+    }
+    fn reward(&mut self, input: &RewardInput<'_>) -> f64 {
+        let dense = gate(input.params) * time_trial_terms(input);
+        dense.max(DENSE_FLOOR) + terminal_terms(input.status)
+    }
+}
+
+/// Paper Table 2, object-avoidance column.
+pub struct ObjectAvoidance;
+
+impl RewardFn for ObjectAvoidance {
+    fn name(&self) -> &'static str {
+        "object_avoidance"
+    }
+    fn reward(&mut self, input: &RewardInput<'_>) -> f64 {
+        let p = input.params;
+        let mut dense = time_trial_terms(input);
+        if let Some((_, d)) = nearest_object(p) {
+            dense -= 2.0 * (-d / 0.5).exp();
+        }
+        let next = p.closest_objects[1];
+        if let Some(&obj_left) = p.objects_left_of_center.get(next) {
+            if obj_left != p.is_left_of_center {
+                dense += 0.1;
+            }
+        }
+        (gate(p) * dense).max(DENSE_FLOOR) + terminal_terms(input.status)
+    }
+}
+
+/// Paper Table 2, head-to-bot column. Remembers which bots were ahead to count overtakes.
+#[derive(Default)]
+pub struct HeadToBot {
+    /// For each bot: was it ahead of the car along the centreline at the last step?
+    ahead: Vec<bool>,
+}
+
+/// Signed arc distance from the car at `car_s` to an object at `obj_s` on a loop of length
+/// `len`, wrapped into (−len/2, len/2]: > 0 when the object is ahead.
+fn signed_arc(obj_s: f64, car_s: f64, len: f64) -> f64 {
+    let mut d = (obj_s - car_s).rem_euclid(len);
+    if d > 0.5 * len {
+        d -= len;
+    }
+    d
+}
+
+/// An overtake only counts when the bot is near the car: a bot half a lap away flips from
+/// "ahead" to "behind" without anyone passing anyone.
+const OVERTAKE_WINDOW: f64 = 1.0;
+
+impl HeadToBot {
+    fn positions(p: &RewardParams) -> impl Iterator<Item = f64> + '_ {
+        p.objects_distance
+            .iter()
+            .map(move |&s| signed_arc(s, p.projection_distance, p.track_length.max(1e-9)))
+    }
+}
+
+impl RewardFn for HeadToBot {
+    fn name(&self) -> &'static str {
+        "head_to_bot"
+    }
+    fn reset(&mut self, params: &RewardParams) {
+        self.ahead.clear();
+        self.ahead.extend(Self::positions(params).map(|d| d > 0.0));
+    }
+    fn reward(&mut self, input: &RewardInput<'_>) -> f64 {
+        let p = input.params;
+        let mut dense = time_trial_terms(input);
+        if let Some((_, d)) = nearest_object(p) {
+            dense -= 3.0 * (-d / 0.4).exp();
+        }
+        let mut overtakes = 0.0;
+        for (i, d) in Self::positions(p).enumerate() {
+            if let Some(was_ahead) = self.ahead.get_mut(i) {
+                let now_ahead = d > 0.0;
+                if *was_ahead && !now_ahead && d.abs() < OVERTAKE_WINDOW {
+                    overtakes += 1.0;
+                }
+                *was_ahead = now_ahead;
+            }
+        }
+        (gate(p) * dense).max(DENSE_FLOOR) + overtakes + terminal_terms(input.status)
+    }
+}
+
+/// The AWS console's first example ("follow the center line"): 1.0 / 0.5 / 0.1 by distance
+/// band (10 %, 25 %, 50 % of the width), 1e-3 beyond. Not clamped further, no terminal terms.
+pub struct FollowCenterLine;
+
+impl RewardFn for FollowCenterLine {
+    fn name(&self) -> &'static str {
+        "follow_center_line"
+    }
+    fn reward(&mut self, input: &RewardInput<'_>) -> f64 {
+        let p = input.params;
+        let d = p.distance_from_center;
+        let w = p.track_width;
+        if d <= 0.1 * w {
+            1.0
+        } else if d <= 0.25 * w {
+            0.5
+        } else if d <= 0.5 * w {
+            0.1
+        } else {
+            1e-3
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+
+    fn base() -> RewardParams {
+        RewardParams {
+            x: 0.0,
+            y: 0.0,
+            heading: 0.0,
+            track_width: 1.0,
+            track_length: 10.0,
+            waypoints: Arc::new(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]),
+            closest_waypoints: [0, 1],
+            speed: 0.6,
+            all_wheels_on_track: true,
+            ..RewardParams::default()
+        }
+    }
+
+    fn input(p: &RewardParams, status: EpisodeStatus) -> RewardInput<'_> {
+        RewardInput {
+            params: p,
+            status,
+            max_speed: 0.6,
+        }
+    }
+
+    #[test]
+    fn time_trial_terms_by_hand() {
+        let mut f = TimeTrial;
+        let p = base();
+        // Centred, full speed, aligned: 0.4 + 0.4 + 0.2.
+        assert!((f.reward(&input(&p, EpisodeStatus::InProgress)) - 1.0).abs() < 1e-12);
+        // Half-way to the edge: c = 1 − 0.5² = 0.75; heading 90° off: h = 0.
+        let q = RewardParams {
+            distance_from_center: 0.25,
+            heading: 90.0,
+            ..base()
+        };
+        assert!((f.reward(&input(&q, EpisodeStatus::InProgress)) - (0.3 + 0.4)).abs() < 1e-12);
+        // Off the track: gated to the floor, plus the penalty when it ends the episode.
+        let off = RewardParams {
+            all_wheels_on_track: false,
+            ..base()
+        };
+        assert!((f.reward(&input(&off, EpisodeStatus::InProgress)) - DENSE_FLOOR).abs() < 1e-12);
+        assert!((f.reward(&input(&off, EpisodeStatus::OffTrack)) - (DENSE_FLOOR - 10.0)).abs() < 1e-12);
+        assert!((f.reward(&input(&p, EpisodeStatus::LapComplete)) - 2.0).abs() < 1e-12);
+        // Facing backwards: h = −1, dense 0.6 stays positive.
+        let back = RewardParams {
+            heading: 180.0,
+            ..base()
+        };
+        assert!((f.reward(&input(&back, EpisodeStatus::InProgress)) - 0.6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn object_terms_by_hand() {
+        let mut f = ObjectAvoidance;
+        let mut p = base();
+        p.objects_location = vec![[0.5, 0.0]];
+        p.objects_left_of_center = vec![true];
+        p.closest_objects = [0, 0];
+        p.is_left_of_center = false; // opposite lane: +0.1
+        let want = 1.0 - 2.0 * (-1.0f64).exp() + 0.1;
+        assert!((f.reward(&input(&p, EpisodeStatus::InProgress)) - want).abs() < 1e-12);
+        // Touching the object: the shaping is clamped at the floor, the crash adds −10.
+        p.objects_location = vec![[0.0, 0.0]];
+        p.is_left_of_center = true;
+        assert!((f.reward(&input(&p, EpisodeStatus::Crashed)) - (DENSE_FLOOR - 10.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn overtake_bonus_counts_behind_to_ahead() {
+        let mut f = HeadToBot::default();
+        let mut p = base();
+        p.objects_location = vec![[5.0, 5.0]]; // far: proximity ≈ 0
+        p.objects_distance = vec![3.0];
+        p.projection_distance = 2.5; // bot ahead
+        f.reset(&p);
+        let r0 = f.reward(&input(&p, EpisodeStatus::InProgress));
+        p.projection_distance = 3.2; // car passed it
+        let r1 = f.reward(&input(&p, EpisodeStatus::InProgress));
+        assert!((r1 - r0 - 1.0).abs() < 1e-6, "{r0} {r1}");
+        // Staying ahead gives no further bonus.
+        let r2 = f.reward(&input(&p, EpisodeStatus::InProgress));
+        assert!((r2 - r0).abs() < 1e-6);
+        // Across the finish line: bot at 9.8, car at 0.1 → bot behind; car at 9.5 → ahead.
+        assert!(signed_arc(9.8, 9.5, 10.0) > 0.0 && signed_arc(9.8, 0.1, 10.0) < 0.0);
+        // A bot half a lap away changing sides is not an overtake.
+        p.objects_distance = vec![8.3];
+        p.projection_distance = 3.4; // 4.9 m ahead
+        f.reset(&p);
+        p.projection_distance = 3.2; // now 5.1 m ahead = 4.9 m behind
+        let r3 = f.reward(&input(&p, EpisodeStatus::InProgress));
+        assert!((r3 - r0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn names_resolve() {
+        for n in REWARD_FUNCTIONS {
+            assert_eq!(make_reward_fn(n).unwrap().name(), *n);
+        }
+        assert!(make_reward_fn("nope").is_none());
+    }
+}
