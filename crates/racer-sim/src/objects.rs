@@ -386,6 +386,15 @@ fn uniform(rng: &mut impl Rng, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * rng.gen::<f64>()
 }
 
+/// [`OrientedRect::overlaps`] behind a bounding-circle reject: rectangles whose centres are
+/// farther apart than the sum of their half-diagonals cannot overlap, and that is most pairs,
+/// so the exact test (a dozen `sin_cos`) runs only for objects near the agent.
+#[inline]
+fn overlaps_fast(a: &OrientedRect, b: &OrientedRect) -> bool {
+    let reach = 0.5 * (a.length.hypot(a.width) + b.length.hypot(b.width));
+    (a.pose.pos - b.pose.pos).norm_sq() <= reach * reach && a.overlaps(b)
+}
+
 /// Wraps an arc difference into (−L/2, L/2].
 #[inline]
 fn wrap_arc(diff: f64, length: f64) -> f64 {
@@ -752,7 +761,7 @@ impl World {
         let first_bot = self.num_obstacles();
         let mut behind: Option<usize> = None;
         for (i, fp) in self.footprints.iter().enumerate() {
-            if !agent.overlaps(fp) {
+            if !overlaps_fast(agent, fp) {
                 continue;
             }
             if i < first_bot {
@@ -771,7 +780,7 @@ impl World {
         let penalty = self.bot_params.penalty_seconds;
         for k in 0..self.bots.len() {
             let i = first_bot + k;
-            if i < first || !agent.overlaps(&self.footprints[i]) {
+            if i < first || !overlaps_fast(agent, &self.footprints[i]) {
                 continue;
             }
             let bot = &mut self.bots[k];

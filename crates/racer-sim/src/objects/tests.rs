@@ -467,3 +467,15 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #[test]
+    fn fast_overlap_equals_exact(
+        ax in -1.0..1.0f64, ay in -1.0..1.0f64, ayaw in -3.2..3.2f64,
+        bx in -1.0..1.0f64, by in -1.0..1.0f64, byaw in -3.2..3.2f64,
+    ) {
+        let a = agent_at(Vec2::new(ax, ay), ayaw);
+        let b = OrientedRect::new(Pose::new(bx, by, byaw), BOX_CRASH_LENGTH, BOX_CRASH_WIDTH);
+        prop_assert_eq!(overlaps_fast(&a, &b), a.overlaps(&b));
+    }
+}
