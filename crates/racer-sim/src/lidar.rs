@@ -442,8 +442,8 @@ mod tests {
                 let dir = Vec2::from_angle(car.yaw + p.beam_angle(i));
                 let expect = t.ray_hit(origin, dir).map_or(12.0, |h| h.min(12.0));
                 prop_assert!((r as f64 - expect).abs() < 1e-5, "beam {} {} vs {}", i, r, expect);
-                // Consistent with point sampling: just short of the hit is outside the box,
-                // just past it inside (for a hit in front of the origin).
+                // Consistent with point sampling: a point just short of a hit in front of the
+                // origin is outside the box (the hit really is the first boundary crossing).
                 if expect > 1e-3 && expect < 12.0 {
                     prop_assert!(!t.contains(origin + dir * (expect - 1e-4)));
                 }

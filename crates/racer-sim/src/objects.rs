@@ -448,7 +448,7 @@ impl World {
     /// Call the parameters' `validate` first: invalid values do not panic but give
     /// meaningless poses.
     pub fn new(obstacles: ObstacleParams, bots: BotParams) -> Self {
-        let n = obstacles.effective_count() + bots.count;
+        let n = obstacles.effective_count().saturating_add(bots.count);
         World {
             objects: Vec::with_capacity(n),
             footprints: Vec::with_capacity(n),
