@@ -9,10 +9,20 @@
 //! - [`geometry`]: planar vectors, poses, oriented rectangles, ray casts.
 //! - [`track`]: track files, the centreline/border/lane lines and the simapp's queries.
 //! - [`scene`]: the objects on the track, as the sensors see them.
+//! - [`objects`]: obstacle boxes and bot cars: placement, bot motion, collisions with the agent.
+//! - [`lidar`]: the LiDAR beam layout, exact ray casts against the objects, sector LiDAR.
+//! - [`car`]: car dimensions and the kinematic bicycle with actuator lag.
+//! - [`action`]: `model_metadata.json` action spaces and action decoding.
+//! - [`params`]: the AWS reward-function parameters and the progress formula.
+//! - [`reward`]: reward functions over the parameters (the paper's three), by name.
+//! - [`episode`]: episode statuses and terminated/truncated.
+//! - [`vector`]: the vectorised environment interface learners consume.
 pub mod action;
 pub mod car;
 pub mod episode;
 pub mod geometry;
+pub mod lidar;
+pub mod objects;
 pub mod params;
 pub mod reward;
 pub mod scene;
