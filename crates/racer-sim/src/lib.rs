@@ -9,6 +9,8 @@
 //! - [`geometry`]: planar vectors, poses, oriented rectangles, ray casts.
 //! - [`track`]: track files, the centreline/border/lane lines and the simapp's queries.
 //! - [`scene`]: the objects on the track, as the sensors see them.
+//! - [`camera`]: the stereo / front RGB camera images (floor texture, mip-mapping, boxes).
+pub mod camera;
 pub mod geometry;
 pub mod scene;
 pub mod track;
