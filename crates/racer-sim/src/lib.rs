@@ -11,6 +11,7 @@
 //! - [`scene`]: the objects on the track, as the sensors see them.
 //! - [`objects`]: obstacle boxes and bot cars: placement, bot motion, collisions with the agent.
 //! - [`lidar`]: the LiDAR beam layout, exact ray casts against the objects, sector LiDAR.
+//! - [`camera`]: the stereo / front RGB camera images (floor texture, mip-mapping, boxes).
 //! - [`car`]: car dimensions and the kinematic bicycle with actuator lag.
 //! - [`action`]: `model_metadata.json` action spaces and action decoding.
 //! - [`params`]: the AWS reward-function parameters and the progress formula.
@@ -18,6 +19,7 @@
 //! - [`episode`]: episode statuses and terminated/truncated.
 //! - [`vector`]: the vectorised environment interface learners consume.
 pub mod action;
+pub mod camera;
 pub mod car;
 pub mod episode;
 pub mod geometry;
