@@ -68,7 +68,7 @@ impl CarParams {
 
     /// Checks for values that cannot describe a car.
     pub fn validate(&self) -> Result<(), String> {
-        if !(self.wheelbase() > 0.0) {
+        if self.wheelbase().partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
             return Err(format!(
                 "front_axle_x ({}) must be ahead of rear_axle_x ({})",
                 self.front_axle_x, self.rear_axle_x

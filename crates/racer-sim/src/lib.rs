@@ -21,6 +21,9 @@
 pub mod action;
 pub mod camera;
 pub mod car;
+pub mod config;
+pub mod driver;
+pub mod env;
 pub mod episode;
 pub mod geometry;
 pub mod lidar;
@@ -28,5 +31,7 @@ pub mod objects;
 pub mod params;
 pub mod reward;
 pub mod scene;
+pub mod trace;
 pub mod track;
+pub mod vec_env;
 pub mod vector;

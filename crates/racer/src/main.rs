@@ -1,3 +1,51 @@
-fn main() {
-    println!("racer: nothing here yet");
+//! `racer`: the command-line program. Parses arguments, runs one command, prints the error
+//! chain once on failure. The work lives in the library crates (racer-sim, racer-rl).
+
+mod commands;
+mod pictures;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Train and evaluate AWS DeepRacer agents on a fast Rust simulator.
+#[derive(Parser)]
+#[command(name = "racer", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Drive one lap with the scripted pure-pursuit driver; write a sim-trace CSV, a top-down
+    /// PNG and the camera images.
+    Drive(commands::drive::DriveArgs),
+    /// Read base_link poses `x,y,yaw_deg` from stdin; print the AWS reward parameters of each
+    /// as one JSON line (progress as on the first step of an episode started at waypoint 0).
+    Probe(commands::probe::ProbeArgs),
+    /// Measure simulator steps per second (time trial with cameras + LiDAR on one core and on
+    /// all cores, object avoidance, head-to-bot, sensors off).
+    BenchSim(commands::bench_sim::BenchSimArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Drive(a) => commands::drive::run(a),
+        Command::Probe(a) => commands::probe::run(a),
+        Command::BenchSim(a) => commands::bench_sim::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            if err.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+            }) {
+                return ExitCode::SUCCESS;
+            }
+            eprintln!("racer: error: {err:#}");
+            ExitCode::from(2)
+        }
+    }
 }

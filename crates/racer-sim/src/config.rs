@@ -1,0 +1,650 @@
+//! The environment configuration: one typed struct, loadable from TOML.
+//!
+//! Field names are the snake_case forms of the DeepRacer / GT `track_config` keys, and the
+//! upper-case keys themselves are accepted as aliases, so a user can paste
+//! `NUMBER_OF_OBSTACLES = 6` from their `environment_params.yaml`:
+//!
+//! | field | simapp / GT key | default |
+//! |---|---|---|
+//! | `world_name` | `WORLD_NAME` | `reInvent2019_wide` (or a path to a `.npy`/`.csv`) |
+//! | `reverse_dir` | `REVERSE_DIR` | false (direction of the first episode) |
+//! | `change_start_position` | `CHANGE_START_POSITION` | true (training) |
+//! | `alternate_driving_direction` | `ALTERNATE_DRIVING_DIRECTION` | true (training) |
+//! | `round_robin_advance_dist` | `ROUND_ROBIN_ADVANCE_DIST` | 0.05 (fraction of a lap) |
+//! | `start_position` | `START_POSITION` | 0.0 (fraction of a lap) |
+//! | `number_of_obstacles` | `NUMBER_OF_OBSTACLES` | 0 |
+//! | `randomize_obstacle_locations` | `RANDOMIZE_OBSTACLE_LOCATIONS` | true |
+//! | `object_positions` | `OBJECT_POSITIONS` | [] (`"fraction,lane"`, lane 1 inner / −1 outer) |
+//! | `min_distance_between_obstacles` | `MIN_DISTANCE_BETWEEN_OBSTACLES` | 2.0 m |
+//! | `number_of_bot_cars` | `NUMBER_OF_BOT_CARS` | 0 |
+//! | `bot_car_speed` | `BOT_CAR_SPEED` | 0.2 m/s |
+//! | `randomize_bot_car_locations` | `RANDOMIZE_BOT_CAR_LOCATIONS` | true |
+//! | `min_distance_between_bot_cars` | `MIN_DISTANCE_BETWEEN_BOT_CARS` | 2.0 m |
+//! | `is_lane_change` | `IS_LANE_CHANGE` | false |
+//! | `lower_lane_change_time` | `LOWER_LANE_CHANGE_TIME` | 3.0 s |
+//! | `upper_lane_change_time` | `UPPER_LANE_CHANGE_TIME` | 5.0 s |
+//! | `lane_change_distance` | `LANE_CHANGE_DISTANCE` | 1.0 m |
+//! | `penalty_seconds` | `PENALTY_SECONDS` | 2.0 s (a bot's pause after hitting the car) |
+//! | `number_of_reverse_counts` | `NUMBER_OF_REVERSE_COUNTS` | 15 |
+//! | `sensor` | model_metadata `sensor` | `["STEREO_CAMERAS", "LIDAR"]` (`[]`: no observation, for benchmarks and reward debugging) |
+//! | `action_space` | model_metadata `action_space` | the paper's 5 actions |
+//!
+//! racer's own options (no simapp key): `max_steps` (100 000), `immobilized_steps` (15),
+//! `immobilized_distance` (0.0003 m), `step_seconds` (1/15), `sanitize_waypoints` (true),
+//! `reward_function` (`time_trial`), and the `[car]`, `[lidar]`, `[camera]` tables.
+
+use crate::action::ActionSpace;
+use crate::camera::{CameraConfig, CameraKind};
+use crate::car::CarParams;
+use crate::lidar::{LidarLayout, LidarParams};
+use crate::objects::{BotParams, Lane, ObstacleParams};
+use crate::reward::REWARD_FUNCTIONS;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A configuration that cannot be used, naming the field and what was expected.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: {message}")]
+    Parse { file: String, message: String },
+    #[error("cannot read {file}: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("invalid value for `{field}`: {message}")]
+    Invalid { field: String, message: String },
+}
+
+fn bad(field: &str, message: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        field: field.to_string(),
+        message: message.into(),
+    }
+}
+
+/// A sensor, by its model_metadata name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, PartialOrd, Ord)]
+pub enum Sensor {
+    #[serde(rename = "STEREO_CAMERAS")]
+    StereoCameras,
+    #[serde(rename = "FRONT_FACING_CAMERA")]
+    FrontFacingCamera,
+    #[serde(rename = "LIDAR")]
+    Lidar,
+    #[serde(rename = "SECTOR_LIDAR")]
+    SectorLidar,
+}
+
+impl Sensor {
+    pub fn name(self) -> &'static str {
+        match self {
+            Sensor::StereoCameras => "STEREO_CAMERAS",
+            Sensor::FrontFacingCamera => "FRONT_FACING_CAMERA",
+            Sensor::Lidar => "LIDAR",
+            Sensor::SectorLidar => "SECTOR_LIDAR",
+        }
+    }
+}
+
+/// An `OBJECT_POSITIONS` entry: `"0.25,1"` (GT form) or `[0.25, 1]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ObjectPosition {
+    Text(String),
+    Pair(f64, i32),
+}
+
+impl ObjectPosition {
+    fn parse(&self) -> Result<(f64, Lane), String> {
+        let (f, lane) = match self {
+            ObjectPosition::Pair(f, l) => (*f, *l),
+            ObjectPosition::Text(s) => {
+                let mut it = s.split(',').map(str::trim);
+                let f = it.next().and_then(|v| v.parse::<f64>().ok());
+                let l = it.next().and_then(|v| v.parse::<i32>().ok());
+                match (f, l, it.next()) {
+                    (Some(f), Some(l), None) => (f, l),
+                    _ => return Err(format!("{s:?} is not \"fraction,lane\" (e.g. \"0.25,1\")")),
+                }
+            }
+        };
+        if !(0.0..1.0).contains(&f) {
+            return Err(format!("fraction {f} is outside [0, 1)"));
+        }
+        let lane = match lane {
+            1 => Lane::Inner,
+            -1 => Lane::Outer,
+            other => return Err(format!("lane {other} must be 1 (inner) or -1 (outer)")),
+        };
+        Ok((f, lane))
+    }
+}
+
+/// `[car]`: the car model (see [`CarParams`] for the sources of the defaults).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CarConfig {
+    /// Speed response time constant, s (0 = instant, like the simapp v6 controllers).
+    pub speed_time_constant: f64,
+    /// Steering response time constant, s.
+    pub steering_time_constant: f64,
+    /// Integration sub-steps per control step.
+    pub substeps: u32,
+    pub min_speed: f64,
+    pub max_speed: f64,
+    pub max_steering_deg: f64,
+}
+
+impl Default for CarConfig {
+    fn default() -> Self {
+        let p = CarParams::default();
+        CarConfig {
+            speed_time_constant: p.speed_time_constant,
+            steering_time_constant: p.steering_time_constant,
+            substeps: p.substeps,
+            min_speed: p.min_speed,
+            max_speed: p.max_speed,
+            max_steering_deg: p.max_steering_deg,
+        }
+    }
+}
+
+/// `[lidar]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LidarConfig {
+    /// `uniform360` (GT handout: beam i at (i − 0.5)·5.625°) or `simapp300` (±150° sensor
+    /// mounted backwards: a 60° gap straight ahead).
+    pub layout: String,
+    pub min_range: f64,
+    /// Readings are clipped to this (1.0 m as in GT/the paper; the simapp's sensor reaches 12 m).
+    pub max_range: f64,
+    /// Gaussian noise σ in metres (the simapp's sensor: 0.01). Default 0.
+    pub noise_std: f64,
+    /// SECTOR_LIDAR clipping distance (`SECTOR_LIDAR_CLIPPING_DIST`), m.
+    pub sector_clip: f64,
+}
+
+impl Default for LidarConfig {
+    fn default() -> Self {
+        LidarConfig {
+            layout: "uniform360".into(),
+            min_range: 0.15,
+            max_range: 1.0,
+            noise_std: 0.0,
+            sector_clip: 0.5,
+        }
+    }
+}
+
+/// `[camera]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraTomlConfig {
+    pub width: usize,
+    pub height: usize,
+    /// Horizontal field of view, radians (Gazebo camera: 1.13).
+    pub hfov: f64,
+    /// Downward pitch, degrees (zed_camera_joint: 15°).
+    pub pitch_deg: f64,
+}
+
+impl Default for CameraTomlConfig {
+    fn default() -> Self {
+        CameraTomlConfig {
+            width: 160,
+            height: 120,
+            hfov: 1.13,
+            pitch_deg: 15.0,
+        }
+    }
+}
+
+/// The whole environment configuration. See the module docs for the key mapping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    #[serde(alias = "WORLD_NAME")]
+    pub world_name: String,
+    #[serde(alias = "REVERSE_DIR")]
+    pub reverse_dir: bool,
+    #[serde(alias = "CHANGE_START_POSITION")]
+    pub change_start_position: bool,
+    #[serde(alias = "ALTERNATE_DRIVING_DIRECTION")]
+    pub alternate_driving_direction: bool,
+    #[serde(alias = "ROUND_ROBIN_ADVANCE_DIST")]
+    pub round_robin_advance_dist: f64,
+    #[serde(alias = "START_POSITION")]
+    pub start_position: f64,
+    #[serde(alias = "NUMBER_OF_OBSTACLES")]
+    pub number_of_obstacles: usize,
+    #[serde(alias = "RANDOMIZE_OBSTACLE_LOCATIONS")]
+    pub randomize_obstacle_locations: bool,
+    #[serde(alias = "OBJECT_POSITIONS")]
+    pub object_positions: Vec<ObjectPosition>,
+    #[serde(alias = "MIN_DISTANCE_BETWEEN_OBSTACLES")]
+    pub min_distance_between_obstacles: f64,
+    #[serde(alias = "NUMBER_OF_BOT_CARS")]
+    pub number_of_bot_cars: usize,
+    #[serde(alias = "BOT_CAR_SPEED")]
+    pub bot_car_speed: f64,
+    #[serde(alias = "RANDOMIZE_BOT_CAR_LOCATIONS")]
+    pub randomize_bot_car_locations: bool,
+    #[serde(alias = "MIN_DISTANCE_BETWEEN_BOT_CARS")]
+    pub min_distance_between_bot_cars: f64,
+    #[serde(alias = "IS_LANE_CHANGE")]
+    pub is_lane_change: bool,
+    #[serde(alias = "LOWER_LANE_CHANGE_TIME")]
+    pub lower_lane_change_time: f64,
+    #[serde(alias = "UPPER_LANE_CHANGE_TIME")]
+    pub upper_lane_change_time: f64,
+    #[serde(alias = "LANE_CHANGE_DISTANCE")]
+    pub lane_change_distance: f64,
+    #[serde(alias = "PENALTY_SECONDS")]
+    pub penalty_seconds: f64,
+    #[serde(alias = "NUMBER_OF_REVERSE_COUNTS")]
+    pub number_of_reverse_counts: u32,
+    /// Episode step cap (truncation).
+    pub max_steps: u64,
+    /// Consecutive near-still steps before the episode is truncated as immobilised.
+    pub immobilized_steps: u32,
+    /// Largest per-step model-point displacement that counts as still, m.
+    pub immobilized_distance: f64,
+    /// Simulated seconds per control step (the cameras' 15 Hz).
+    pub step_seconds: f64,
+    /// Drop duplicate centre points as simapp ≥ v6.0.5 does.
+    pub sanitize_waypoints: bool,
+    /// One of [`REWARD_FUNCTIONS`].
+    pub reward_function: String,
+    #[serde(alias = "SENSOR")]
+    pub sensor: Vec<Sensor>,
+    pub action_space: ActionSpace,
+    pub car: CarConfig,
+    pub lidar: LidarConfig,
+    pub camera: CameraTomlConfig,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        let bots = BotParams::default();
+        EnvConfig {
+            world_name: "reInvent2019_wide".into(),
+            reverse_dir: false,
+            change_start_position: true,
+            alternate_driving_direction: true,
+            round_robin_advance_dist: 0.05,
+            start_position: 0.0,
+            number_of_obstacles: 0,
+            randomize_obstacle_locations: true,
+            object_positions: Vec::new(),
+            min_distance_between_obstacles: 2.0,
+            number_of_bot_cars: 0,
+            bot_car_speed: bots.speed,
+            randomize_bot_car_locations: bots.randomize,
+            min_distance_between_bot_cars: bots.min_distance,
+            is_lane_change: bots.lane_change,
+            lower_lane_change_time: bots.lower_lane_change_time,
+            upper_lane_change_time: bots.upper_lane_change_time,
+            lane_change_distance: bots.lane_change_distance,
+            penalty_seconds: bots.penalty_seconds,
+            number_of_reverse_counts: 15,
+            max_steps: 100_000,
+            immobilized_steps: 15,
+            immobilized_distance: 0.0003,
+            step_seconds: 1.0 / 15.0,
+            sanitize_waypoints: true,
+            reward_function: "time_trial".into(),
+            sensor: vec![Sensor::StereoCameras, Sensor::Lidar],
+            action_space: ActionSpace::default(),
+            car: CarConfig::default(),
+            lidar: LidarConfig::default(),
+            camera: CameraTomlConfig::default(),
+        }
+    }
+}
+
+/// The three DeepRacer race types, as a shorthand for obstacle/bot counts and reward.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RaceType {
+    TimeTrial,
+    ObjectAvoidance,
+    HeadToBot,
+}
+
+impl std::str::FromStr for RaceType {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().replace('-', "_").as_str() {
+            "time_trial" | "tt" => Ok(RaceType::TimeTrial),
+            "object_avoidance" | "obstacle_avoidance" | "oa" => Ok(RaceType::ObjectAvoidance),
+            "head_to_bot" | "h2b" => Ok(RaceType::HeadToBot),
+            _ => Err(format!(
+                "unknown race type {s:?}; expected time_trial, object_avoidance or head_to_bot"
+            )),
+        }
+    }
+}
+
+impl EnvConfig {
+    /// Reads a TOML file holding just the environment table's keys.
+    pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &file)
+    }
+
+    /// Parses TOML text; `file` names the source in errors.
+    pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let cfg: EnvConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            file: file.to_string(),
+            message: e.to_string(),
+        })?;
+        cfg.validate().map_err(|e| match e {
+            ConfigError::Invalid { field, message } => ConfigError::Parse {
+                file: file.to_string(),
+                message: format!("invalid value for `{field}`: {message}"),
+            },
+            other => other,
+        })?;
+        Ok(cfg)
+    }
+
+    /// Sets obstacle/bot counts and the reward function for a race type, as the GT
+    /// project does (time trial 0/0, object avoidance 6 boxes, head-to-bot 3 bots).
+    pub fn with_race_type(mut self, race: RaceType) -> Self {
+        let (obstacles, bots, reward) = match race {
+            RaceType::TimeTrial => (0, 0, "time_trial"),
+            RaceType::ObjectAvoidance => (6, 0, "object_avoidance"),
+            RaceType::HeadToBot => (0, 3, "head_to_bot"),
+        };
+        self.number_of_obstacles = obstacles;
+        self.object_positions.clear();
+        self.number_of_bot_cars = bots;
+        self.reward_function = reward.into();
+        self
+    }
+
+    /// The race type these counts describe (the simapp decides it the same way).
+    pub fn race_type(&self) -> RaceType {
+        if self.number_of_bot_cars > 0 {
+            RaceType::HeadToBot
+        } else if self.number_of_obstacles > 0 || !self.object_positions.is_empty() {
+            RaceType::ObjectAvoidance
+        } else {
+            RaceType::TimeTrial
+        }
+    }
+
+    /// Evaluation defaults: fixed start, fixed direction (the simapp's evaluation worker).
+    pub fn for_evaluation(mut self) -> Self {
+        self.change_start_position = false;
+        self.alternate_driving_direction = false;
+        self
+    }
+
+    /// Checks every value that has an impossible range. Track existence is checked when
+    /// the environment is built (it needs the file).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.world_name.trim().is_empty() {
+            return Err(bad("world_name", "must name a built-in track or a .npy/.csv file"));
+        }
+        let fraction = |field: &str, v: f64| {
+            if (0.0..1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(bad(field, format!("{v} must be a fraction of a lap in [0, 1)")))
+            }
+        };
+        fraction("round_robin_advance_dist", self.round_robin_advance_dist)?;
+        fraction("start_position", self.start_position)?;
+        let non_negative = [
+            ("min_distance_between_obstacles", self.min_distance_between_obstacles),
+            ("bot_car_speed", self.bot_car_speed),
+            ("min_distance_between_bot_cars", self.min_distance_between_bot_cars),
+            ("lower_lane_change_time", self.lower_lane_change_time),
+            ("upper_lane_change_time", self.upper_lane_change_time),
+            ("penalty_seconds", self.penalty_seconds),
+            ("immobilized_distance", self.immobilized_distance),
+        ];
+        for (field, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(field, format!("{v} must be a finite number ≥ 0")));
+            }
+        }
+        if !(self.lane_change_distance.is_finite() && self.lane_change_distance > 0.0) {
+            return Err(bad("lane_change_distance", "must be > 0 metres"));
+        }
+        if self.lower_lane_change_time > self.upper_lane_change_time {
+            return Err(bad(
+                "lower_lane_change_time",
+                format!(
+                    "{} is above upper_lane_change_time {}",
+                    self.lower_lane_change_time, self.upper_lane_change_time
+                ),
+            ));
+        }
+        if self.number_of_obstacles > 50 || self.number_of_bot_cars > 20 {
+            return Err(bad(
+                "number_of_obstacles / number_of_bot_cars",
+                "at most 50 obstacles and 20 bot cars fit on a DeepRacer track",
+            ));
+        }
+        for (i, p) in self.object_positions.iter().enumerate() {
+            p.parse().map_err(|m| bad(&format!("object_positions[{i}]"), m))?;
+        }
+        if self.max_steps == 0 {
+            return Err(bad("max_steps", "must be ≥ 1"));
+        }
+        if self.number_of_reverse_counts == 0 || self.immobilized_steps == 0 {
+            return Err(bad("number_of_reverse_counts / immobilized_steps", "must be ≥ 1"));
+        }
+        if !(self.step_seconds.is_finite() && self.step_seconds > 0.0 && self.step_seconds <= 1.0) {
+            return Err(bad("step_seconds", format!("{} must be in (0, 1]", self.step_seconds)));
+        }
+        if !REWARD_FUNCTIONS.contains(&self.reward_function.as_str()) {
+            return Err(bad(
+                "reward_function",
+                format!(
+                    "{:?} is not one of {}",
+                    self.reward_function,
+                    REWARD_FUNCTIONS.join(", ")
+                ),
+            ));
+        }
+        self.validate_sensors()?;
+        self.action_space.validate().map_err(|m| bad("action_space", m))?;
+        self.car_params().validate().map_err(|m| bad("car", m))?;
+        self.lidar_params()?.validate().map_err(|m| bad("lidar", m))?;
+        if !(self.lidar.sector_clip.is_finite() && self.lidar.sector_clip > 0.0) {
+            return Err(bad("lidar.sector_clip", "must be > 0 metres"));
+        }
+        if let Some(cam) = self.camera_config() {
+            cam.validate().map_err(|m| bad("camera", m))?;
+        }
+        self.obstacle_params()?.validate().map_err(|m| bad("obstacles", m))?;
+        self.bot_params().validate().map_err(|m| bad("bot cars", m))?;
+        Ok(())
+    }
+
+    fn validate_sensors(&self) -> Result<(), ConfigError> {
+        let mut s = self.sensor.clone();
+        s.sort();
+        let len = s.len();
+        s.dedup();
+        if s.len() != len {
+            return Err(bad("sensor", "lists a sensor twice"));
+        }
+        if s.contains(&Sensor::StereoCameras) && s.contains(&Sensor::FrontFacingCamera) {
+            return Err(bad(
+                "sensor",
+                "STEREO_CAMERAS and FRONT_FACING_CAMERA cannot be used together",
+            ));
+        }
+        if s.contains(&Sensor::Lidar) && s.contains(&Sensor::SectorLidar) {
+            return Err(bad("sensor", "LIDAR and SECTOR_LIDAR cannot be used together"));
+        }
+        Ok(())
+    }
+
+    pub fn car_params(&self) -> CarParams {
+        CarParams {
+            speed_time_constant: self.car.speed_time_constant,
+            steering_time_constant: self.car.steering_time_constant,
+            substeps: self.car.substeps,
+            min_speed: self.car.min_speed,
+            max_speed: self.car.max_speed,
+            max_steering_deg: self.car.max_steering_deg,
+            ..CarParams::default()
+        }
+    }
+
+    pub fn lidar_params(&self) -> Result<LidarParams, ConfigError> {
+        let layout = match self.lidar.layout.as_str() {
+            "uniform360" => LidarLayout::Uniform360,
+            "simapp300" => LidarLayout::Simapp300,
+            other => {
+                return Err(bad(
+                    "lidar.layout",
+                    format!("{other:?}; expected \"uniform360\" or \"simapp300\""),
+                ))
+            }
+        };
+        Ok(LidarParams {
+            layout,
+            min_range: self.lidar.min_range,
+            max_range: self.lidar.max_range,
+            noise_std: self.lidar.noise_std,
+            ..LidarParams::default()
+        })
+    }
+
+    /// The camera, if a camera sensor is configured.
+    pub fn camera_config(&self) -> Option<CameraConfig> {
+        let kind = if self.sensor.contains(&Sensor::StereoCameras) {
+            CameraKind::Stereo
+        } else if self.sensor.contains(&Sensor::FrontFacingCamera) {
+            CameraKind::FrontRgb
+        } else {
+            return None;
+        };
+        Some(CameraConfig {
+            kind,
+            width: self.camera.width,
+            height: self.camera.height,
+            hfov: self.camera.hfov,
+            pitch: self.camera.pitch_deg.to_radians(),
+            ..CameraConfig::default()
+        })
+    }
+
+    pub fn obstacle_params(&self) -> Result<ObstacleParams, ConfigError> {
+        let positions = self
+            .object_positions
+            .iter()
+            .enumerate()
+            .map(|(i, p)| p.parse().map_err(|m| bad(&format!("object_positions[{i}]"), m)))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(ObstacleParams {
+            count: self.number_of_obstacles,
+            randomize: self.randomize_obstacle_locations,
+            positions,
+            min_distance: self.min_distance_between_obstacles,
+        })
+    }
+
+    pub fn bot_params(&self) -> BotParams {
+        BotParams {
+            count: self.number_of_bot_cars,
+            speed: self.bot_car_speed,
+            randomize: self.randomize_bot_car_locations,
+            min_distance: self.min_distance_between_bot_cars,
+            lane_change: self.is_lane_change,
+            lower_lane_change_time: self.lower_lane_change_time,
+            upper_lane_change_time: self.upper_lane_change_time,
+            lane_change_distance: self.lane_change_distance,
+            penalty_seconds: self.penalty_seconds,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_round_trip() {
+        let c = EnvConfig::default();
+        c.validate().unwrap();
+        let text = toml::to_string(&c).unwrap();
+        let back = EnvConfig::from_toml_str(&text, "rt.toml").unwrap();
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn gt_keys_are_accepted() {
+        let text = r#"
+WORLD_NAME = "Vegas_track"
+NUMBER_OF_OBSTACLES = 6
+OBJECT_POSITIONS = ["0.25,1", "0.5,-1"]
+BOT_CAR_SPEED = 0.5
+IS_LANE_CHANGE = true
+sensor = ["FRONT_FACING_CAMERA", "LIDAR"]
+action_space = { steering_angle = { low = -30.0, high = 30.0 }, speed = { low = 0.5, high = 2.0 } }
+[car]
+speed_time_constant = 0.0
+"#;
+        let c = EnvConfig::from_toml_str(text, "gt.toml").unwrap();
+        assert_eq!(c.world_name, "Vegas_track");
+        assert_eq!(c.number_of_obstacles, 6);
+        assert_eq!(
+            c.obstacle_params().unwrap().positions,
+            vec![(0.25, Lane::Inner), (0.5, Lane::Outer)]
+        );
+        assert_eq!(c.bot_params().speed, 0.5);
+        assert_eq!(c.camera_config().unwrap().kind, CameraKind::FrontRgb);
+        assert_eq!(c.action_space.type_name(), "continuous");
+        assert_eq!(c.car_params().speed_time_constant, 0.0);
+        assert_eq!(c.race_type(), RaceType::ObjectAvoidance);
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        let cases = [
+            ("NUMBER_OF_OBSTACLE = 6", "NUMBER_OF_OBSTACLE"),
+            ("number_of_obstacles = -1", "number_of_obstacles"),
+            ("bot_car_speed = -0.2", "bot_car_speed"),
+            ("reward_function = \"fast\"", "reward_function"),
+            ("OBJECT_POSITIONS = [\"0.3,2\"]", "object_positions[0]"),
+            ("OBJECT_POSITIONS = [\"1.5,1\"]", "object_positions[0]"),
+            ("sensor = [\"STEREO_CAMERAS\", \"FRONT_FACING_CAMERA\"]", "sensor"),
+            ("sensor = [\"RADAR\"]", "sensor"),
+            ("lower_lane_change_time = 9.0", "lower_lane_change_time"),
+            ("action_space = []", "action_space"),
+            ("max_steps = 0", "max_steps"),
+            ("[car]\nsubsteps = 0", "car"),
+            ("[lidar]\nlayout = \"spiral\"", "lidar.layout"),
+            ("start_position = 1.0", "start_position"),
+        ];
+        for (text, field) in cases {
+            let e = EnvConfig::from_toml_str(text, "bad.toml").unwrap_err().to_string();
+            assert!(e.contains("bad.toml") && e.contains(field), "{text}: {e}");
+        }
+    }
+
+    #[test]
+    fn race_types() {
+        let c = EnvConfig::default().with_race_type(RaceType::HeadToBot);
+        assert_eq!((c.number_of_bot_cars, c.reward_function.as_str()), (3, "head_to_bot"));
+        assert_eq!(c.race_type(), RaceType::HeadToBot);
+        assert_eq!("oa".parse::<RaceType>().unwrap(), RaceType::ObjectAvoidance);
+        assert!("drift".parse::<RaceType>().is_err());
+        let e = EnvConfig::default().for_evaluation();
+        assert!(!e.change_start_position && !e.alternate_driving_direction);
+    }
+}

@@ -1,0 +1,587 @@
+//! One DeepRacer environment: the episode rules of the simapp around the car, the world and
+//! the sensors (facts §4).
+//!
+//! Episode flow, as in `rollout_agent_ctrl.py`:
+//! - [`RacerEnv::reset`] teleports the car to the start (on the centreline, heading along it;
+//!   moved to the other lane when an object is within 1 m of the start) and runs the
+//!   **prepare step**: the car is held, `steps` = 1, reward 0, status `prepare`. Its
+//!   observation is what `reset` returns (the GT gym does the same).
+//! - Every [`RacerEnv::step`] is one RUN step of `step_seconds` (1/15 s) of simulated time.
+//! - After an episode ends, the next start advances by `round_robin_advance_dist` of the lap
+//!   (`change_start_position`) and the direction flips (`alternate_driving_direction`).
+//! - Simulated time (`sim_time`) is 0 on the prepare step and advances by one step period per
+//!   RUN step, so a lap's time is its number of RUN steps × 1/15 s.
+
+use crate::action::{ActionError, ActionSpace, Command};
+use crate::camera::{CameraConfig, CameraRenderer};
+use crate::car::{CarParams, CarState};
+use crate::config::{ConfigError, EnvConfig, Sensor};
+use crate::episode::EpisodeStatus;
+use crate::geometry::{OrientedRect, Pose, Vec2};
+use crate::lidar::{Lidar, LidarParams};
+use crate::objects::{BotParams, Collision, Lane, ObstacleParams, World};
+use crate::params::{compute_progress, RewardParams};
+use crate::reward::{make_reward_fn, RewardFn, RewardInput};
+use crate::track::{LoadOptions, Track, TrackError};
+use crate::vector::{ObsDtype, ObsSpec};
+use rand::SeedableRng;
+use rand_pcg::Pcg64;
+use std::sync::Arc;
+
+/// Why an environment could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvBuildError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("world_name: {0}")]
+    Track(#[from] TrackError),
+}
+
+/// `CLOSEST_OBJ_GAP`: an object this close (along the centreline) to the start moves the
+/// car's start to the other lane.
+const CLOSEST_OBJ_GAP: f64 = 1.0;
+
+/// Everything that does not change between steps or episodes, shared by all envs of a
+/// [`crate::vec_env::VecEnv`]: the tracks in both directions, the camera's pre-computed
+/// rays and texture, the LiDAR beam table, the observation layout.
+pub struct EnvShared {
+    cfg: EnvConfig,
+    /// `[forward, reversed]`.
+    tracks: [Track; 2],
+    camera: Option<(CameraConfig, CameraRenderer)>,
+    lidar: Option<Lidar>,
+    sector_lidar: bool,
+    sector_clip: f32,
+    car: CarParams,
+    action_space: ActionSpace,
+    obstacles: ObstacleParams,
+    bots: BotParams,
+    obs_spec: ObsSpec,
+    lidar_offset: Option<usize>,
+    camera_offset: Option<usize>,
+}
+
+impl EnvShared {
+    /// Validates the config, loads the track and builds the sensors.
+    pub fn new(cfg: &EnvConfig) -> Result<Arc<Self>, EnvBuildError> {
+        cfg.validate()?;
+        let opts = LoadOptions {
+            sanitize_waypoints: cfg.sanitize_waypoints,
+        };
+        let forward = Track::resolve(&cfg.world_name, opts)?;
+        let reversed = forward.reversed();
+        let camera = cfg.camera_config().map(|c| {
+            let r = CameraRenderer::new(&c, &forward);
+            (c, r)
+        });
+        let lidar_params: LidarParams = cfg.lidar_params()?;
+        let wants_lidar = cfg.sensor.contains(&Sensor::Lidar) || cfg.sensor.contains(&Sensor::SectorLidar);
+        let lidar = wants_lidar.then(|| Lidar::new(lidar_params.clone()));
+        let sector_lidar = cfg.sensor.contains(&Sensor::SectorLidar);
+        // Parts in gymnasium Dict order (keys sorted), which FlattenObservation follows.
+        let mut sensors = cfg.sensor.clone();
+        sensors.sort_by_key(|s| s.name());
+        let mut parts = Vec::new();
+        for s in &sensors {
+            match s {
+                Sensor::StereoCameras | Sensor::FrontFacingCamera => {
+                    let (c, _) = camera.as_ref().expect("camera built for camera sensors");
+                    parts.push((
+                        s.name(),
+                        ObsDtype::U8,
+                        vec![c.channels(), c.height, c.width],
+                        0.0,
+                        255.0,
+                    ));
+                }
+                Sensor::Lidar => parts.push((
+                    s.name(),
+                    ObsDtype::F32,
+                    vec![lidar_params.beams],
+                    lidar_params.min_range as f32,
+                    lidar_params.max_range as f32,
+                )),
+                Sensor::SectorLidar => parts.push((s.name(), ObsDtype::F32, vec![8], 0.0, 1.0)),
+            }
+        }
+        let obs_spec = ObsSpec::new(&parts);
+        let lidar_offset = obs_spec
+            .parts
+            .iter()
+            .find(|p| p.name == "LIDAR" || p.name == "SECTOR_LIDAR")
+            .map(|p| p.offset);
+        let camera_offset = obs_spec
+            .parts
+            .iter()
+            .find(|p| p.dtype == ObsDtype::U8)
+            .map(|p| p.offset);
+        Ok(Arc::new(EnvShared {
+            cfg: cfg.clone(),
+            tracks: [forward, reversed],
+            camera,
+            lidar,
+            sector_lidar,
+            sector_clip: cfg.lidar.sector_clip as f32,
+            car: cfg.car_params(),
+            action_space: cfg.action_space.clone(),
+            obstacles: cfg.obstacle_params()?,
+            bots: cfg.bot_params(),
+            obs_spec,
+            lidar_offset,
+            camera_offset,
+        }))
+    }
+
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+    pub fn obs_spec(&self) -> &ObsSpec {
+        &self.obs_spec
+    }
+    pub fn action_space(&self) -> &ActionSpace {
+        &self.action_space
+    }
+    pub fn car_params(&self) -> &CarParams {
+        &self.car
+    }
+    /// The track in one direction.
+    pub fn track(&self, reversed: bool) -> &Track {
+        &self.tracks[reversed as usize]
+    }
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome {
+    pub reward: f64,
+    pub status: EpisodeStatus,
+}
+
+impl StepOutcome {
+    pub fn terminated(&self) -> bool {
+        self.status.is_terminated()
+    }
+    pub fn truncated(&self) -> bool {
+        self.status.is_truncated()
+    }
+}
+
+/// One environment. Build many from one [`EnvShared`].
+pub struct RacerEnv {
+    shared: Arc<EnvShared>,
+    rng: Pcg64,
+    car: CarState,
+    world: World,
+    reward_fn: Box<dyn RewardFn>,
+    params: RewardParams,
+    command: Command,
+    status: EpisodeStatus,
+    // The current episode.
+    reversed: bool,
+    start_ndist: f64,
+    steps: u64,
+    prev_progress: f64,
+    reverse_count: u32,
+    still_count: u32,
+    sim_time: f64,
+    episode_return: f64,
+    last_model_point: Vec2,
+    episode_index: u64,
+    // Scratch, reused every step.
+    lidar_targets: Vec<OrientedRect>,
+    lidar_ranges: Vec<f32>,
+    object_order: Vec<(f64, usize)>,
+}
+
+impl RacerEnv {
+    /// Env `index` of `count`: its RNG is seeded from `(seed, index)`; with
+    /// `change_start_position` its first start is spread `index/count` of a lap from
+    /// `start_position`, and with `alternate_driving_direction` odd envs start reversed.
+    pub fn new(shared: Arc<EnvShared>, seed: u64, index: usize, count: usize) -> Self {
+        let cfg = &shared.cfg;
+        let mut start = cfg.start_position;
+        if cfg.change_start_position && count > 0 {
+            start = (start + index as f64 / count as f64).rem_euclid(1.0);
+        }
+        let reversed = cfg.reverse_dir ^ (cfg.alternate_driving_direction && index % 2 == 1);
+        let reward_fn = make_reward_fn(&cfg.reward_function).expect("validated reward function name");
+        let world = World::new(shared.obstacles.clone(), shared.bots.clone());
+        let beams = shared
+            .lidar
+            .as_ref()
+            .map_or(0, |_| cfg.lidar_params().map_or(64, |p| p.beams));
+        RacerEnv {
+            rng: Pcg64::seed_from_u64(mix_seed(seed, index as u64)),
+            car: CarState::default(),
+            world,
+            reward_fn,
+            params: RewardParams::default(),
+            command: Command::default(),
+            status: EpisodeStatus::Prepare,
+            reversed,
+            start_ndist: start,
+            steps: 0,
+            prev_progress: 0.0,
+            reverse_count: 0,
+            still_count: 0,
+            sim_time: 0.0,
+            episode_return: 0.0,
+            last_model_point: Vec2::ZERO,
+            episode_index: 0,
+            lidar_targets: Vec::new(),
+            lidar_ranges: vec![0.0; beams],
+            object_order: Vec::new(),
+            shared,
+        }
+    }
+
+    /// Reseeds the RNG (gymnasium's `reset(seed=...)`).
+    pub fn seed(&mut self, seed: u64, index: usize) {
+        self.rng = Pcg64::seed_from_u64(mix_seed(seed, index as u64));
+    }
+
+    pub fn shared(&self) -> &Arc<EnvShared> {
+        &self.shared
+    }
+    /// The reward parameters of the last step.
+    pub fn params(&self) -> &RewardParams {
+        &self.params
+    }
+    pub fn car(&self) -> &CarState {
+        &self.car
+    }
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+    pub fn status(&self) -> EpisodeStatus {
+        self.status
+    }
+    /// The track of the current episode's direction.
+    pub fn track(&self) -> &Track {
+        self.shared.track(self.reversed)
+    }
+    /// Episodes finished so far.
+    pub fn episode_index(&self) -> u64 {
+        self.episode_index
+    }
+    /// The command of the last step.
+    pub fn command(&self) -> Command {
+        self.command
+    }
+    /// Sum of this episode's rewards so far.
+    pub fn episode_return(&self) -> f64 {
+        self.episode_return
+    }
+
+    /// Starts a new episode and runs its prepare step; writes the observation.
+    pub fn reset(&mut self, obs_f32: &mut [f32], obs_u8: &mut [u8]) {
+        let shared = Arc::clone(&self.shared);
+        let track = shared.track(self.reversed);
+        self.world.reset(track, &mut self.rng);
+        let s0 = self.start_ndist * track.length();
+        let center = track.center();
+        let mut pos = center.point_at(s0);
+        let yaw = center.heading_at(s0);
+        if let Some((gap, lane)) = self.world.nearest_object_along(track, s0) {
+            if gap.abs() < CLOSEST_OBJ_GAP {
+                let other = match lane {
+                    Lane::Inner => track.outer_lane(),
+                    Lane::Outer => track.inner_lane(),
+                };
+                pos = other.project(pos).point;
+            }
+        }
+        self.car = CarState::at_rest(Pose { pos, yaw });
+        self.steps = 1;
+        self.sim_time = 0.0;
+        self.prev_progress = 0.0;
+        self.reverse_count = 0;
+        self.still_count = 0;
+        self.episode_return = 0.0;
+        self.command = Command::default();
+        self.status = EpisodeStatus::Prepare;
+        self.world.advance(track, 0.0);
+        self.update_params(false, false, false);
+        self.prev_progress = self.params.progress;
+        self.last_model_point = shared.car.model_point(&self.car.pose);
+        self.reward_fn.reset(&self.params);
+        self.write_obs(obs_f32, obs_u8);
+    }
+
+    /// Decodes a discrete action index.
+    pub fn decode_discrete(&self, index: i64) -> Result<Command, ActionError> {
+        self.shared.action_space.decode_discrete(index)
+    }
+
+    /// Decodes a continuous action `[steering, speed]` in [−1, 1]².
+    pub fn decode_continuous(&self, values: &[f32]) -> Result<Command, ActionError> {
+        self.shared.action_space.decode_continuous(values)
+    }
+
+    /// One RUN step with an already-decoded command. Writes the observation. Does not reset
+    /// when the episode ends: the caller does (and takes the final observation first).
+    pub fn step(&mut self, command: Command, obs_f32: &mut [f32], obs_u8: &mut [u8]) -> StepOutcome {
+        let shared = Arc::clone(&self.shared);
+        let cfg = &shared.cfg;
+        let track = shared.track(self.reversed);
+        self.command = command;
+        let (steer, speed) = shared.car.clip_command(command.steering_angle_deg, command.speed);
+        let dt = cfg.step_seconds;
+        self.car.advance(&shared.car, steer, speed, dt);
+        self.steps += 1;
+        self.sim_time += dt;
+        self.world.advance(track, self.sim_time);
+
+        let footprint = shared.car.footprint(&self.car.pose);
+        let agent_s = track.center().project(self.car.pose.pos).s;
+        let crashed = match self.world.check_collision(track, &footprint, agent_s, self.sim_time) {
+            Collision::Crashed { .. } => true,
+            Collision::None | Collision::HitFromBehind { .. } => false,
+        };
+        let wheels = shared.car.wheels(&self.car.pose);
+        let on = wheels.map(|w| track.on_road(w));
+        let all_on = on.iter().all(|&b| b);
+        let off = !on.iter().any(|&b| b);
+        self.update_params(crashed, all_on, off);
+
+        let progress = self.params.progress;
+        self.reverse_count = if progress < self.prev_progress {
+            self.reverse_count + 1
+        } else {
+            0
+        };
+        let model_point = shared.car.model_point(&self.car.pose);
+        self.still_count = if model_point.dist(self.last_model_point) <= cfg.immobilized_distance {
+            self.still_count + 1
+        } else {
+            0
+        };
+        self.last_model_point = model_point;
+        // 0 after a step where progress reached 100 (the simapp's bookkeeping).
+        self.prev_progress = if progress >= 100.0 { 0.0 } else { progress };
+
+        self.status = if self.steps >= cfg.max_steps {
+            EpisodeStatus::TimeUp
+        } else if progress >= 100.0 {
+            EpisodeStatus::LapComplete
+        } else if crashed {
+            EpisodeStatus::Crashed
+        } else if off {
+            EpisodeStatus::OffTrack
+        } else if self.reverse_count >= cfg.number_of_reverse_counts {
+            EpisodeStatus::Reversed
+        } else if self.still_count >= cfg.immobilized_steps {
+            EpisodeStatus::Immobilized
+        } else {
+            EpisodeStatus::InProgress
+        };
+        let reward = self.reward_fn.reward(&RewardInput {
+            params: &self.params,
+            status: self.status,
+            max_speed: shared.action_space.max_speed(),
+        });
+        self.episode_return += reward;
+        self.write_obs(obs_f32, obs_u8);
+        if self.status.is_done() {
+            self.finish_episode();
+        }
+        StepOutcome {
+            reward,
+            status: self.status,
+        }
+    }
+
+    /// The reward parameters of a car placed at base_link `pose` on the first step of an
+    /// episode started at waypoint 0 (progress from 0, `steps` = 1), with the objects of the
+    /// current episode where they are. This is `racer probe`: a reward-function debugger and
+    /// a check of the geometry against the simapp's formulas.
+    pub fn probe(&mut self, pose: Pose) -> &RewardParams {
+        let shared = Arc::clone(&self.shared);
+        let track = shared.track(self.reversed);
+        self.car = CarState::at_rest(pose);
+        self.start_ndist = 0.0;
+        self.prev_progress = 0.0;
+        self.steps = 1;
+        self.sim_time = 0.0;
+        self.command = Command::default();
+        self.status = EpisodeStatus::InProgress;
+        let on = shared.car.wheels(&pose).map(|w| track.on_road(w));
+        let footprint = shared.car.footprint(&pose);
+        let crashed = self.world.crash_footprints().iter().any(|f| f.overlaps(&footprint));
+        self.update_params(crashed, on.iter().all(|&b| b), !on.iter().any(|&b| b));
+        &self.params
+    }
+
+    /// Named per-episode scalars for learners' logs (valid after the episode's last step).
+    pub fn episode_metrics(&self) -> Vec<(&'static str, f64)> {
+        let flag = |b: bool| if b { 1.0 } else { 0.0 };
+        let completed = self.status == EpisodeStatus::LapComplete;
+        let mut m = vec![
+            ("progress", self.params.progress),
+            ("completed", flag(completed)),
+            ("crashed", flag(self.status == EpisodeStatus::Crashed)),
+            ("off_track", flag(self.status == EpisodeStatus::OffTrack)),
+            ("reversed", flag(self.status == EpisodeStatus::Reversed)),
+            ("immobilized", flag(self.status == EpisodeStatus::Immobilized)),
+            ("sim_time", self.sim_time),
+        ];
+        if completed {
+            m.push(("lap_time", self.sim_time));
+        }
+        m
+    }
+
+    /// Sim time of the current episode.
+    pub fn sim_time(&self) -> f64 {
+        self.sim_time
+    }
+
+    fn finish_episode(&mut self) {
+        self.episode_index += 1;
+        let cfg = &self.shared.cfg;
+        if cfg.change_start_position {
+            self.start_ndist = (self.start_ndist + cfg.round_robin_advance_dist).rem_euclid(1.0);
+        }
+        if cfg.alternate_driving_direction {
+            self.reversed = !self.reversed;
+        }
+    }
+
+    /// Recomputes the reward parameters for the car's current pose.
+    fn update_params(&mut self, crashed: bool, all_on: bool, off: bool) {
+        let shared = &*self.shared;
+        let track = shared.track(self.reversed);
+        let pose = self.car.pose;
+        let mp = shared.car.model_point(&pose);
+        let loc = track.locate(mp);
+        let progress = compute_progress(loc.ndist, self.start_ndist, self.prev_progress);
+        let p = &mut self.params;
+        p.x = mp.x;
+        p.y = mp.y;
+        p.heading = crate::geometry::wrap_angle(pose.yaw).to_degrees();
+        p.distance_from_center = loc.distance_from_center;
+        p.is_left_of_center = loc.is_left_of_center;
+        p.track_width = loc.track_width;
+        p.track_length = track.length();
+        if !Arc::ptr_eq(&p.waypoints, track.waypoints()) {
+            p.waypoints = Arc::clone(track.waypoints());
+        }
+        p.closest_waypoints = loc.closest_waypoints;
+        p.progress = progress;
+        p.steps = self.steps as f64;
+        p.speed = self.command.speed;
+        p.steering_angle = self.command.steering_angle_deg;
+        p.all_wheels_on_track = if self.status == EpisodeStatus::Prepare {
+            shared.car.wheels(&pose).iter().all(|w| track.on_road(*w))
+        } else {
+            all_on
+        };
+        p.is_offtrack = off;
+        p.is_crashed = crashed;
+        p.is_reversed = track.is_reversed();
+        p.projection_distance = loc.s;
+        p.sim_time = self.sim_time;
+
+        // Objects.
+        let objects = self.world.objects();
+        p.objects_location.clear();
+        p.objects_left_of_center.clear();
+        p.objects_distance.clear();
+        p.objects_distance_from_center.clear();
+        p.objects_speed.clear();
+        p.objects_heading.clear();
+        self.object_order.clear();
+        for (i, o) in objects.iter().enumerate() {
+            let proj = track.center().project(o.pose.pos);
+            p.objects_location.push([o.pose.pos.x, o.pose.pos.y]);
+            p.objects_left_of_center
+                .push(track.object_is_left_of_center(o.pose.pos));
+            p.objects_distance.push(proj.s);
+            p.objects_distance_from_center.push(proj.dist);
+            p.objects_speed.push(self.world.speed(i));
+            p.objects_heading.push(self.world.heading(i));
+            self.object_order.push((proj.s / track.length(), i));
+        }
+        if objects.is_empty() {
+            p.closest_objects = [0, 0];
+            p.object_in_camera = false;
+        } else {
+            self.object_order.sort_by(|a, b| a.0.total_cmp(&b.0));
+            // The simapp's find_prev_next over the objects' sorted normalised distances.
+            let len = self.object_order.len();
+            let next_pos = self.object_order.partition_point(|&(v, _)| v <= loc.ndist);
+            let prev_pos = if next_pos == 0 { len - 1 } else { next_pos - 1 };
+            let next_pos = if next_pos == len { 0 } else { next_pos };
+            let prev = self.object_order[prev_pos].1;
+            let next = self.object_order[next_pos].1;
+            p.closest_objects = [prev, next];
+            let fp = objects[next].footprint();
+            p.object_in_camera = fp
+                .corners()
+                .iter()
+                .chain(std::iter::once(&fp.pose.pos))
+                .any(|c| in_camera_frustum(&pose, *c));
+        }
+    }
+
+    fn write_obs(&mut self, obs_f32: &mut [f32], obs_u8: &mut [u8]) {
+        let shared = &*self.shared;
+        if let (Some(lidar), Some(off)) = (&shared.lidar, shared.lidar_offset) {
+            self.lidar_targets.clear();
+            self.lidar_targets
+                .extend(self.world.objects().iter().map(|o| o.footprint()));
+            lidar.scan(
+                &self.car.pose,
+                &self.lidar_targets,
+                &mut self.rng,
+                &mut self.lidar_ranges,
+            );
+            if shared.sector_lidar {
+                Lidar::sectors(&self.lidar_ranges, 8, shared.sector_clip, &mut obs_f32[off..off + 8]);
+            } else {
+                let n = self.lidar_ranges.len();
+                obs_f32[off..off + n].copy_from_slice(&self.lidar_ranges);
+            }
+        }
+        if let (Some((cfg, renderer)), Some(off)) = (&shared.camera, shared.camera_offset) {
+            renderer.render(
+                &self.car.pose,
+                self.world.objects(),
+                &mut obs_u8[off..off + cfg.image_len()],
+            );
+        }
+    }
+}
+
+/// The simapp's `cameras/frustum.py` test for `object_in_camera`: a floor point is inside
+/// the front camera's frustum (near 0.2 m, far 300 m, horizontal FOV 1.13 rad, aspect
+/// 480/640), camera at (0.145, 0, 0.130) m on the car, pitched 15° down.
+pub fn in_camera_frustum(car: &Pose, point: Vec2) -> bool {
+    const NEAR: f64 = 0.2;
+    const FAR: f64 = 300.0;
+    const HFOV: f64 = 1.13;
+    const ASPECT: f64 = 480.0 / 640.0;
+    let pitch = 15f64.to_radians();
+    let local = car.to_local(point);
+    // Camera frame: x forward (pitched down), y left, z up.
+    let (dx, dy, dz) = (local.x - 0.145, local.y, -0.130);
+    let (sp, cp) = pitch.sin_cos();
+    let x = dx * cp - dz * sp;
+    let z = dx * sp + dz * cp;
+    let y = dy;
+    if !(NEAR..=FAR).contains(&x) {
+        return false;
+    }
+    let th = (HFOV * 0.5).tan();
+    let tv = th * ASPECT;
+    y.abs() <= x * th && z.abs() <= x * tv
+}
+
+/// A seed for env `index` that differs in every bit pattern from its neighbours'
+/// (SplitMix64 finaliser over seed and index).
+pub fn mix_seed(seed: u64, index: u64) -> u64 {
+    let mut z = seed ^ index.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}

@@ -1,0 +1,255 @@
+//! N independent DeepRacer environments stepped in parallel: the simulator's
+//! [`VectorEnv`] implementation.
+//!
+//! Envs are split into one contiguous group per worker thread; each group writes straight
+//! into its rows of the shared batch buffers, so a step allocates no observation memory.
+//! Every env owns its RNG (seeded from `(seed, index)`), so results are bit-identical
+//! whatever the thread count.
+
+use crate::action::Command;
+use crate::config::EnvConfig;
+use crate::env::{EnvBuildError, EnvShared, RacerEnv};
+use crate::vector::{
+    check_action_batch, ActionSpec, Actions, EnvError, EpisodeSummary, ObsBatch, ObsSpec, StepBatch, VectorEnv,
+};
+use std::sync::Arc;
+
+/// A vector of [`RacerEnv`]s with same-step auto-reset.
+pub struct VecEnv {
+    envs: Vec<RacerEnv>,
+    shared: Arc<EnvShared>,
+    action_spec: ActionSpec,
+    batch: StepBatch,
+    commands: Vec<Command>,
+    summaries: Vec<Option<EpisodeSummary>>,
+    pool: Option<rayon::ThreadPool>,
+    threads: usize,
+}
+
+impl VecEnv {
+    /// `num_envs` envs of `cfg`, seeded from `seed`, stepped on `threads` worker threads
+    /// (`None`: one per core, at most one per env).
+    pub fn new(cfg: &EnvConfig, num_envs: usize, seed: u64, threads: Option<usize>) -> Result<Self, EnvBuildError> {
+        let shared = EnvShared::new(cfg)?;
+        Ok(Self::from_shared(shared, num_envs, seed, threads))
+    }
+
+    /// Like [`VecEnv::new`] with an already-built [`EnvShared`] (to share a camera texture).
+    pub fn from_shared(shared: Arc<EnvShared>, num_envs: usize, seed: u64, threads: Option<usize>) -> Self {
+        let num_envs = num_envs.max(1);
+        let envs = (0..num_envs)
+            .map(|i| RacerEnv::new(Arc::clone(&shared), seed, i, num_envs))
+            .collect();
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let threads = threads.unwrap_or(cores).clamp(1, num_envs);
+        let pool = (threads > 1).then(|| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("building a thread pool")
+        });
+        let spec = shared.obs_spec().clone();
+        VecEnv {
+            action_spec: shared.action_space().spec(),
+            batch: StepBatch::new(&spec, num_envs),
+            commands: vec![Command::default(); num_envs],
+            summaries: vec![None; num_envs],
+            envs,
+            shared,
+            pool,
+            threads,
+        }
+    }
+
+    /// The envs, for inspection (traces, pictures).
+    pub fn envs(&self) -> &[RacerEnv] {
+        &self.envs
+    }
+    pub fn shared(&self) -> &Arc<EnvShared> {
+        &self.shared
+    }
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+    /// The last step's (or reset's) batch.
+    pub fn batch(&self) -> &StepBatch {
+        &self.batch
+    }
+
+    /// Steps every env with already-decoded commands.
+    pub fn step_commands(&mut self, commands: &[Command]) -> &StepBatch {
+        assert_eq!(commands.len(), self.envs.len(), "one command per env");
+        self.commands.copy_from_slice(commands);
+        self.run_step();
+        &self.batch
+    }
+
+    fn decode(&mut self, actions: Actions<'_>) -> Result<(), EnvError> {
+        check_action_batch(&self.action_spec, &actions, self.envs.len())?;
+        let space = self.shared.action_space();
+        for i in 0..self.envs.len() {
+            let cmd = match actions {
+                Actions::Discrete(a) => space.decode_discrete(a[i]),
+                Actions::Continuous(a) => space.decode_continuous(&a[2 * i..2 * i + 2]),
+            };
+            self.commands[i] = cmd.map_err(|e| EnvError::InvalidAction {
+                env: i,
+                reason: e.to_string(),
+            })?;
+        }
+        Ok(())
+    }
+
+    fn run_step(&mut self) {
+        let groups = self.threads;
+        let n = self.envs.len();
+        let per = n.div_ceil(groups);
+        let (fl, ul) = (self.batch.obs.f32_len, self.batch.obs.u8_len);
+        let b = &mut self.batch;
+        let mut work = Work {
+            envs: &mut self.envs,
+            commands: &self.commands,
+            obs_f32: &mut b.obs.f32_data,
+            obs_u8: &mut b.obs.u8_data,
+            fin_f32: &mut b.final_obs.f32_data,
+            fin_u8: &mut b.final_obs.u8_data,
+            rewards: &mut b.rewards,
+            terminated: &mut b.terminated,
+            truncated: &mut b.truncated,
+            summaries: &mut self.summaries,
+            first_index: 0,
+        };
+        match &self.pool {
+            None => work.run(fl, ul),
+            Some(pool) => pool.scope(|s| {
+                let mut rest = work;
+                while !rest.envs.is_empty() {
+                    let take = per.min(rest.envs.len());
+                    let (head, tail) = rest.split(take, fl, ul);
+                    rest = tail;
+                    s.spawn(move |_| {
+                        let mut head = head;
+                        head.run(fl, ul)
+                    });
+                }
+            }),
+        }
+        b.finished.clear();
+        b.finished.extend(self.summaries.iter_mut().filter_map(Option::take));
+    }
+}
+
+/// A contiguous group of envs and their rows of every batch buffer.
+struct Work<'a> {
+    envs: &'a mut [RacerEnv],
+    commands: &'a [Command],
+    obs_f32: &'a mut [f32],
+    obs_u8: &'a mut [u8],
+    fin_f32: &'a mut [f32],
+    fin_u8: &'a mut [u8],
+    rewards: &'a mut [f32],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    summaries: &'a mut [Option<EpisodeSummary>],
+    first_index: usize,
+}
+
+impl<'a> Work<'a> {
+    /// Splits off the first `k` envs.
+    fn split(self, k: usize, fl: usize, ul: usize) -> (Work<'a>, Work<'a>) {
+        let (e0, e1) = self.envs.split_at_mut(k);
+        let (c0, c1) = self.commands.split_at(k);
+        let (of0, of1) = self.obs_f32.split_at_mut(k * fl);
+        let (ou0, ou1) = self.obs_u8.split_at_mut(k * ul);
+        let (ff0, ff1) = self.fin_f32.split_at_mut(k * fl);
+        let (fu0, fu1) = self.fin_u8.split_at_mut(k * ul);
+        let (r0, r1) = self.rewards.split_at_mut(k);
+        let (t0, t1) = self.terminated.split_at_mut(k);
+        let (u0, u1) = self.truncated.split_at_mut(k);
+        let (s0, s1) = self.summaries.split_at_mut(k);
+        (
+            Work {
+                envs: e0,
+                commands: c0,
+                obs_f32: of0,
+                obs_u8: ou0,
+                fin_f32: ff0,
+                fin_u8: fu0,
+                rewards: r0,
+                terminated: t0,
+                truncated: u0,
+                summaries: s0,
+                first_index: self.first_index,
+            },
+            Work {
+                envs: e1,
+                commands: c1,
+                obs_f32: of1,
+                obs_u8: ou1,
+                fin_f32: ff1,
+                fin_u8: fu1,
+                rewards: r1,
+                terminated: t1,
+                truncated: u1,
+                summaries: s1,
+                first_index: self.first_index + k,
+            },
+        )
+    }
+
+    fn run(&mut self, fl: usize, ul: usize) {
+        for (k, env) in self.envs.iter_mut().enumerate() {
+            let of = &mut self.obs_f32[k * fl..(k + 1) * fl];
+            let ou = &mut self.obs_u8[k * ul..(k + 1) * ul];
+            let out = env.step(self.commands[k], of, ou);
+            self.rewards[k] = out.reward as f32;
+            self.terminated[k] = out.terminated();
+            self.truncated[k] = out.truncated();
+            if out.status.is_done() {
+                self.summaries[k] = Some(EpisodeSummary {
+                    env_index: self.first_index + k,
+                    episode_return: env.episode_return(),
+                    length: env.params().steps as u64,
+                    terminated: out.terminated(),
+                    metrics: env.episode_metrics(),
+                });
+                self.fin_f32[k * fl..(k + 1) * fl].copy_from_slice(of);
+                self.fin_u8[k * ul..(k + 1) * ul].copy_from_slice(ou);
+                env.reset(of, ou);
+            }
+        }
+    }
+}
+
+impl VectorEnv for VecEnv {
+    fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+    fn observation_spec(&self) -> &ObsSpec {
+        self.shared.obs_spec()
+    }
+    fn action_spec(&self) -> &ActionSpec {
+        &self.action_spec
+    }
+    fn reset(&mut self, seed: u64) -> &ObsBatch {
+        let (fl, ul) = (self.batch.obs.f32_len, self.batch.obs.u8_len);
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            env.seed(seed, i);
+            let obs = &mut self.batch.obs;
+            env.reset(
+                &mut obs.f32_data[i * fl..(i + 1) * fl],
+                &mut obs.u8_data[i * ul..(i + 1) * ul],
+            );
+        }
+        self.batch.rewards.fill(0.0);
+        self.batch.terminated.fill(false);
+        self.batch.truncated.fill(false);
+        self.batch.finished.clear();
+        &self.batch.obs
+    }
+    fn step(&mut self, actions: Actions<'_>) -> Result<&StepBatch, EnvError> {
+        self.decode(actions)?;
+        self.run_step();
+        Ok(&self.batch)
+    }
+}

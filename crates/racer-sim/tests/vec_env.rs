@@ -1,0 +1,103 @@
+//! The vectorised environment: determinism across thread counts, auto-reset with final
+//! observations, the observation layout, and bad actions.
+
+use racer_sim::config::{EnvConfig, RaceType};
+use racer_sim::vec_env::VecEnv;
+use racer_sim::vector::{Actions, EnvError, VectorEnv};
+use rand::{Rng, SeedableRng};
+
+fn run(cfg: &EnvConfig, threads: usize, steps: usize) -> (Vec<u8>, Vec<f32>, Vec<f32>, usize) {
+    let mut env = VecEnv::new(cfg, 4, 42, Some(threads)).unwrap();
+    env.reset(42);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+    let mut images = Vec::new();
+    let mut lidar = Vec::new();
+    let mut rewards = Vec::new();
+    let mut episodes = 0;
+    for _ in 0..steps {
+        let actions: Vec<i64> = (0..4).map(|_| rng.gen_range(0..5)).collect();
+        let b = env.step(Actions::Discrete(&actions)).unwrap();
+        images.extend_from_slice(&b.obs.u8_data);
+        lidar.extend_from_slice(&b.obs.f32_data);
+        rewards.extend_from_slice(&b.rewards);
+        episodes += b.finished.len();
+    }
+    (images, lidar, rewards, episodes)
+}
+
+#[test]
+fn same_seed_same_results_with_one_or_two_threads() {
+    let cfg = EnvConfig::default().with_race_type(RaceType::HeadToBot);
+    let one = run(&cfg, 1, 120);
+    let two = run(&cfg, 2, 120);
+    assert!(one.3 > 0, "random driving must end some episodes");
+    assert_eq!(one, two);
+    // And a different seed gives a different run.
+    let mut env = VecEnv::new(&cfg, 4, 43, Some(1)).unwrap();
+    let first = env.reset(43).clone();
+    let mut env42 = VecEnv::new(&cfg, 4, 42, Some(1)).unwrap();
+    assert_ne!(env42.reset(42).f32_data, first.f32_data);
+}
+
+#[test]
+fn observation_layout_is_the_papers() {
+    let env = VecEnv::new(&EnvConfig::default(), 1, 0, Some(1)).unwrap();
+    let spec = env.observation_spec();
+    assert_eq!(spec.flat_len(), 38_464);
+    assert_eq!(spec.parts[0].name, "LIDAR");
+    assert_eq!(spec.parts[0].shape, vec![64]);
+    assert_eq!(spec.parts[1].name, "STEREO_CAMERAS");
+    assert_eq!(spec.parts[1].shape, vec![2, 120, 160]);
+}
+
+#[test]
+fn finished_episodes_report_final_observation_and_reset() {
+    // Steering hard left at 0.6 m/s leaves the road within a few seconds.
+    let cfg = EnvConfig::default().for_evaluation();
+    let mut env = VecEnv::new(&cfg, 2, 1, Some(2)).unwrap();
+    let start = env.reset(1).clone();
+    let mut ended = None;
+    for step in 0..400 {
+        let b = env.step(Actions::Discrete(&[0, 2])).unwrap();
+        if b.terminated[0] || b.truncated[0] {
+            ended = Some((step, b.clone()));
+            break;
+        }
+    }
+    let (step, b) = ended.expect("turning in circles must end the episode");
+    assert!(step > 3);
+    assert!(b.terminated[0] && !b.truncated[0]);
+    let summary = b.finished.iter().find(|s| s.env_index == 0).unwrap();
+    let metric = |k: &str| summary.metrics.iter().find(|(n, _)| *n == k).unwrap().1;
+    // A tight circle stays on the road: progress falls for 15 steps in a row (reversed).
+    assert_eq!(metric("reversed") + metric("off_track"), 1.0, "{summary:?}");
+    assert_eq!(metric("completed"), 0.0);
+    // Same-step auto-reset: the new observation is the start's again (fixed start in
+    // evaluation), the final one is not.
+    assert_eq!(b.obs.f32_row(0), start.f32_row(0));
+    assert_eq!(b.obs.u8_row(0), start.u8_row(0));
+    assert_ne!(b.final_obs.u8_row(0), start.u8_row(0));
+    // Env 1 drives straight and is still going.
+    assert!(!b.terminated[1] && !b.truncated[1]);
+}
+
+#[test]
+fn bad_actions_are_errors_not_panics() {
+    let mut env = VecEnv::new(&EnvConfig::default(), 2, 0, Some(1)).unwrap();
+    env.reset(0);
+    let e = env.step(Actions::Discrete(&[0, 5])).unwrap_err();
+    assert!(matches!(e, EnvError::InvalidAction { env: 1, .. }), "{e}");
+    assert!(e.to_string().contains("out of range"));
+    assert!(env.step(Actions::Discrete(&[0])).is_err());
+    assert!(env.step(Actions::Continuous(&[0.0; 4])).is_err());
+    let cont = EnvConfig {
+        action_space: serde_json::from_str(r#"{"steering_angle":{"low":-30,"high":30},"speed":{"low":0.5,"high":1}}"#)
+            .unwrap(),
+        ..EnvConfig::default()
+    };
+    let mut c = VecEnv::new(&cont, 2, 0, Some(1)).unwrap();
+    c.reset(0);
+    assert!(c.step(Actions::Continuous(&[0.0, 0.0, f32::NAN, 0.0])).is_err());
+    assert!(c.step(Actions::Continuous(&[0.0, 0.0, 1.0, f32::INFINITY])).is_err());
+    assert!(c.step(Actions::Continuous(&[0.0, 0.0, 1.0, 1.0])).is_ok());
+}

@@ -1,0 +1,159 @@
+//! `racer drive`: one lap with the scripted driver, with a trace and pictures.
+
+use super::{load_env_config, parse_race_type};
+use crate::pictures::{write_camera_png, write_topdown_png};
+use anyhow::Context;
+use racer_sim::config::RaceType;
+use racer_sim::driver::PurePursuit;
+use racer_sim::env::{EnvShared, RacerEnv};
+use racer_sim::trace::{TraceRow, SIM_TRACE_HEADER};
+use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct DriveArgs {
+    /// Track: a built-in WORLD_NAME or a path to a .npy/.csv waypoint file.
+    #[arg(long, default_value = "reInvent2019_wide")]
+    track: String,
+    /// Drive the reversed (clockwise) direction.
+    #[arg(long)]
+    reverse: bool,
+    /// time_trial, object_avoidance or head_to_bot.
+    #[arg(long, default_value = "time_trial", value_parser = parse_race_type)]
+    race_type: RaceType,
+    /// Commanded speed, m/s.
+    #[arg(long, default_value_t = 0.6)]
+    speed: f64,
+    /// Seed for obstacle and bot placement.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Optional environment TOML (its keys override the defaults; the flags above win).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output directory.
+    #[arg(long, default_value = "runs/drive")]
+    out: PathBuf,
+    /// Give up after this many steps.
+    #[arg(long, default_value_t = 20_000)]
+    max_steps: u64,
+}
+
+pub fn run(args: DriveArgs) -> anyhow::Result<()> {
+    let mut cfg = load_env_config(args.config.as_deref())?;
+    cfg.world_name = args.track.clone();
+    cfg.reverse_dir = args.reverse;
+    let cfg = cfg.with_race_type(args.race_type).for_evaluation();
+    let shared = EnvShared::new(&cfg).with_context(|| format!("building the environment for {}", args.track))?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let mut env = RacerEnv::new(shared.clone(), args.seed, 0, 1);
+    let spec = shared.obs_spec().clone();
+    let mut f = vec![0.0; spec.f32_len];
+    let mut u = vec![0u8; spec.u8_len];
+    env.reset(&mut f, &mut u);
+    let cam = shared
+        .obs_spec()
+        .parts
+        .iter()
+        .find(|p| p.dtype == racer_sim::vector::ObsDtype::U8)
+        .cloned();
+    let cam_cfg = cfg.camera_config();
+    let first_frame = u.clone();
+    let mut best_frame: Option<(f64, Vec<u8>)> = None;
+
+    let trace_path = args.out.join("sim-trace.csv");
+    let mut trace = std::io::BufWriter::new(
+        std::fs::File::create(&trace_path).with_context(|| format!("creating {}", trace_path.display()))?,
+    );
+    writeln!(trace, "{SIM_TRACE_HEADER}")?;
+    let driver = PurePursuit::new(args.speed);
+    let mut trail = vec![];
+    let write_row = |env: &RacerEnv,
+                     reward: f64,
+                     done: bool,
+                     trace: &mut std::io::BufWriter<std::fs::File>|
+     -> std::io::Result<()> {
+        let p = env.params();
+        TraceRow {
+            episode: 0,
+            steps: p.steps as u64,
+            x: p.x,
+            y: p.y,
+            yaw: p.heading,
+            steer: p.steering_angle,
+            throttle: p.speed,
+            action: -1,
+            reward,
+            done,
+            all_wheels_on_track: p.all_wheels_on_track,
+            progress: p.progress,
+            closest_waypoint: p.closest_waypoints[1],
+            track_len: p.track_length,
+            tstamp: p.sim_time,
+            episode_status: env.status().as_str(),
+            pause_duration: 0.0,
+        }
+        .write(trace)
+    };
+    write_row(&env, 0.0, false, &mut trace)?;
+    trail.push(racer_sim::geometry::Vec2::new(env.params().x, env.params().y));
+    let mut last = None;
+    for _ in 0..args.max_steps {
+        let car_s = env.track().center().project(env.car().pose.pos).s;
+        let line = driver.choose_line(env.track(), env.world(), car_s);
+        let cmd = driver.command(env.car(), env.shared().car_params(), line);
+        let out = env.step(cmd, &mut f, &mut u);
+        write_row(&env, out.reward, out.status.is_done(), &mut trace)?;
+        let p = env.params();
+        trail.push(racer_sim::geometry::Vec2::new(p.x, p.y));
+        if cam.is_some() {
+            // Keep the frame where the next object is nearest while in view, for the picture.
+            if p.object_in_camera {
+                let next = p.closest_objects[1];
+                let loc = p.objects_location[next];
+                let d = ((loc[0] - p.x).powi(2) + (loc[1] - p.y).powi(2)).sqrt();
+                if d > 0.5 && best_frame.as_ref().is_none_or(|(b, _)| d < *b) {
+                    best_frame = Some((d, u.clone()));
+                }
+            }
+        }
+        if out.status.is_done() {
+            last = Some(out);
+            break;
+        }
+    }
+    trace.flush()?;
+    let top = args.out.join("topdown.png");
+    write_topdown_png(&top, env.track(), &trail, env.world().objects())?;
+    let mut written = vec![trace_path.display().to_string(), top.display().to_string()];
+    if let (Some(c), Some(_)) = (cam_cfg, cam) {
+        let p0 = args.out.join("camera_start.png");
+        write_camera_png(&p0, &c, &first_frame, 3)?;
+        written.push(p0.display().to_string());
+        if let Some((_, frame)) = best_frame {
+            let p1 = args.out.join("camera_object.png");
+            write_camera_png(&p1, &c, &frame, 3)?;
+            written.push(p1.display().to_string());
+        }
+    }
+    let p = env.params();
+    match last {
+        Some(o) => println!(
+            "{} {}{}: {} after {} steps, progress {:.1} %, {} {:.2} s simulated",
+            args.track,
+            if args.reverse { "(reversed) " } else { "" },
+            serde_json::to_value(args.race_type)?.as_str().unwrap_or_default(),
+            o.status.as_str(),
+            p.steps,
+            p.progress,
+            if o.status == racer_sim::episode::EpisodeStatus::LapComplete {
+                "lap time"
+            } else {
+                "time"
+            },
+            env.sim_time()
+        ),
+        None => println!("stopped after {} steps at progress {:.1} %", p.steps, p.progress),
+    }
+    println!("wrote {}", written.join(", "));
+    Ok(())
+}

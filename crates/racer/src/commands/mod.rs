@@ -1,0 +1,21 @@
+//! One module per subcommand.
+pub mod bench_sim;
+pub mod drive;
+pub mod probe;
+
+use anyhow::Context;
+use racer_sim::config::{EnvConfig, RaceType};
+use std::path::Path;
+
+/// The environment config a command starts from: a TOML file if given, else the defaults.
+pub fn load_env_config(path: Option<&Path>) -> anyhow::Result<EnvConfig> {
+    match path {
+        Some(p) => EnvConfig::from_toml_file(p).with_context(|| format!("loading environment config {}", p.display())),
+        None => Ok(EnvConfig::default()),
+    }
+}
+
+/// Parses `--race-type`.
+pub fn parse_race_type(s: &str) -> Result<RaceType, String> {
+    s.parse()
+}
