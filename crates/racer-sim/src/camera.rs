@@ -181,7 +181,7 @@ struct FloorTexture {
     origin: Vec2,
     /// Level-0 texel size (m).
     texel: f64,
-    levels: Vec<MipLevel>,
+    levels: [MipLevel; LEVELS],
     /// Colour outside the texture (the floor), per channel.
     outside: [f32; 3],
 }
@@ -275,6 +275,9 @@ impl FloorTexture {
             });
         }
         let out = colour(CLASS_FLOOR);
+        let Ok(levels) = <[MipLevel; LEVELS]>::try_from(levels) else {
+            unreachable!("the loop above builds exactly LEVELS levels")
+        };
         FloorTexture {
             origin: lo,
             texel,
@@ -283,22 +286,19 @@ impl FloorTexture {
         }
     }
 
-    /// Bilinear sample of `level` at level-0 texel coordinates (`u`, `v`), `C` channels.
+    /// Bilinear sample of `lv` at (`u`, `v`) in that level's texel units, measured from
+    /// texel (0, 0)'s centre; `C` channels.
     #[inline(always)]
-    fn sample<const C: usize>(&self, level: usize, u: f32, v: f32) -> [f32; C] {
-        let lv = &self.levels[level];
-        let scale = 1.0 / (1u32 << level) as f32;
-        // Texel centres sit at integer + 0.5.
-        let u = u * scale - 0.5;
-        let v = v * scale - 0.5;
+    fn sample<const C: usize>(&self, lv: &MipLevel, u: f32, v: f32) -> [f32; C] {
         let mut res = [0.0f32; C];
-        // `as usize` truncates, which is `floor` once negatives are excluded (and avoids a
-        // libm call on baseline x86-64).
-        if !(u >= 0.0 && v >= 0.0) {
-            res.copy_from_slice(&self.outside[..C]);
-            return res;
-        }
-        let (iu, iv) = (u as usize, v as usize);
+        // floor(u) without `f32::floor` (a libm call on baseline x86-64) or a saturating
+        // cast: round(u − 0.5) by the 1.5·2²³ trick. At exact ties it may give u − 1 with a
+        // weight of 1, the same value. Negative results wrap to huge unsigned ones and fail
+        // the range check (so does anything beyond 2²², e.g. NaN or far away).
+        let (iu, iv) = (
+            round_to_int(u - 0.5) as u32 as usize,
+            round_to_int(v - 0.5) as u32 as usize,
+        );
         if iu + 1 >= lv.width || iv + 1 >= lv.height {
             res.copy_from_slice(&self.outside[..C]);
             return res;
@@ -308,8 +308,10 @@ impl FloorTexture {
         let stride = if C == 1 { 1 } else { 4 };
         let i0 = (iv * lv.width + iu) * stride;
         let i1 = i0 + lv.width * stride;
-        let row0 = &lv.data[i0..i0 + 2 * stride];
-        let row1 = &lv.data[i1..i1 + 2 * stride];
+        let (Some(row0), Some(row1)) = (lv.data.get(i0..i0 + 2 * stride), lv.data.get(i1..i1 + 2 * stride)) else {
+            res.copy_from_slice(&self.outside[..C]);
+            return res;
+        };
         for k in 0..C {
             let a = row0[k] as f32;
             let b = row0[stride + k] as f32;
@@ -321,6 +323,16 @@ impl FloorTexture {
         }
         res
     }
+}
+
+/// 1.5·2²³: adding it to an f32 of magnitude < 2²² leaves round-to-nearest(x) in the low
+/// mantissa bits.
+const ROUNDING_MAGIC: f32 = 12_582_912.0;
+
+/// round(x) for |x| < 2²² (ties to even), anything for other inputs; branch-free.
+#[inline(always)]
+fn round_to_int(x: f32) -> i32 {
+    (x + ROUNDING_MAGIC).to_bits() as i32 - ROUNDING_MAGIC.to_bits() as i32
 }
 
 /// The exact class of every sample of a `w × h` grid of `cell`-sized cells from `lo`
@@ -418,7 +430,8 @@ fn classify(track: &Track, lo: Vec2, cell: f64, w: usize, h: usize) -> Vec<u8> {
 /// centre (the same for every camera of the rig: they differ by a translation only).
 #[derive(Debug, Clone, Copy)]
 struct FloorRay {
-    /// Texture taps (m, car frame): one, or two along the long axis of the footprint.
+    /// Texture taps (car frame, in texels of `level`): one, or two along the long axis of
+    /// the footprint.
     taps: [[f32; 2]; 2],
     /// Mip level of the taps.
     level: u8,
@@ -483,9 +496,14 @@ fn floor_rays(cfg: &CameraConfig, cam: &Pinhole, texel: f64, opts: RayOptions) -
                 });
                 continue;
             };
-            let one = |q: Vec2| [q.x as f32, q.y as f32];
+            // Taps are stored in the texel units of their level, so a frame only rotates
+            // and offsets them.
+            let one = |q: Vec2, level: usize| {
+                let k = 1.0 / (texel * (1u32 << level) as f64);
+                [(q.x * k) as f32, (q.y * k) as f32]
+            };
             let single = |level: usize| FloorRay {
-                taps: [one(p), one(p)],
+                taps: [one(p, level), one(p, level)],
                 level: level as u8,
                 count: 1,
             };
@@ -508,15 +526,17 @@ fn floor_rays(cfg: &CameraConfig, cam: &Pinhole, texel: f64, opts: RayOptions) -
             // A bilinear tap on a box-filtered level of texel size T averages over about
             // ±T, about what PIL's bilinear downscale averages over (±1 output pixel). Two
             // taps split the long axis between them when the footprint is elongated.
-            let taps = if rho_max > 2.0 * rho_min { 2 } else { 1 };
-            let size = (rho_max / (2.0 * taps as f64)).max(rho_min / 2.0).max(1e-9);
-            let level = (size / texel).log2().round().clamp(0.0, (LEVELS - 1) as f64) as usize;
-            if taps == 1 {
-                rays.push(single(level));
+            let level_for =
+                |size: f64| (size.max(1e-9) / texel).log2().round().clamp(0.0, (LEVELS - 1) as f64) as usize;
+            let single_level = level_for(rho_max / 2.0);
+            // Where one level-0 tap already covers the footprint, a second buys nothing.
+            if single_level == 0 || rho_max <= 2.0 * rho_min {
+                rays.push(single(single_level));
             } else {
+                let level = level_for((rho_max / 4.0).max(rho_min / 2.0));
                 let off = major * 0.25;
                 rays.push(FloorRay {
-                    taps: [one(p - off), one(p + off)],
+                    taps: [one(p - off, level), one(p + off, level)],
                     level: level as u8,
                     count: 2,
                 });
@@ -537,6 +557,8 @@ pub struct CameraRenderer {
     texture: FloorTexture,
     /// One per pixel, row-major.
     rays: Vec<FloorRay>,
+    /// Leading rows that see no floor at all.
+    sky_rows: usize,
     /// The sky shade in the output colour space.
     sky: [f32; 3],
     /// Object face colours in the output colour space: [kind][face] (kind 0 = box, 1 = bot).
@@ -585,10 +607,12 @@ impl CameraRenderer {
         let shade = |c: Rgb, k: f32| -> Rgb { c.map(|x| (x as f32 * k).round().min(255.0) as u8) };
         let faces = [BOX_COLOUR, BOT_COLOUR].map(|c| FACE_SHADE.map(|k| to_out(shade(c, k))));
         let sky = to_out(SKY).map(|x| x as f32);
+        let sky_rays = rays.iter().take_while(|r| r.count == 0).count();
         CameraRenderer {
             cfg: cfg.clone(),
             cam,
             texture,
+            sky_rows: sky_rays / cfg.width,
             rays,
             sky,
             faces,
@@ -640,22 +664,30 @@ impl CameraRenderer {
 
     fn render_floor<const C: usize>(&self, car: &Pose, eye: Vec2, planes: &mut [&mut [u8]; C]) {
         let tex = &self.texture;
-        // Car-frame point p → level-0 texel coordinates: (eye + R(yaw)·p − origin) / texel.
-        let inv = 1.0 / tex.texel;
+        // Car-frame tap p (in texels of level L) → level-L texel coordinates from texel
+        // (0, 0)'s centre: R(yaw)·p + (eye − origin) / (texel·2^L) − 0.5.
         let (s, c) = car.yaw.sin_cos();
-        let (a, b) = ((c * inv) as f32, (s * inv) as f32);
-        let ox = ((eye.x - tex.origin.x) * inv) as f32;
-        let oy = ((eye.y - tex.origin.y) * inv) as f32;
+        let (c, s) = (c as f32, s as f32);
+        let mut offsets = [[0.0f32; 2]; LEVELS];
+        for (level, o) in offsets.iter_mut().enumerate() {
+            let k = 1.0 / (tex.texel * (1u32 << level) as f64);
+            *o = [
+                ((eye.x - tex.origin.x) * k - 0.5) as f32,
+                ((eye.y - tex.origin.y) * k - 0.5) as f32,
+            ];
+        }
         let lookup = |p: [f32; 2], level: usize| -> [f32; C] {
-            let u = ox + a * p[0] - b * p[1];
-            let v = oy + b * p[0] + a * p[1];
-            tex.sample::<C>(level, u, v)
+            let o = offsets[level];
+            let u = o[0] + c * p[0] - s * p[1];
+            let v = o[1] + s * p[0] + c * p[1];
+            tex.sample::<C>(&tex.levels[level], u, v)
         };
         let mut sky = [0.0f32; C];
         sky.copy_from_slice(&self.sky[..C]);
-        for (i, ray) in self.rays.iter().enumerate() {
-            let level = ray.level as usize;
-            let value = match ray.count {
+        let shade = |ray: &FloorRay| -> [f32; C] {
+            // LEVELS is a power of two: the mask lets the compiler drop the bounds checks.
+            let level = ray.level as usize & (LEVELS - 1);
+            match ray.count {
                 0 => sky,
                 1 => lookup(ray.taps[0], level),
                 _ => {
@@ -667,10 +699,32 @@ impl CameraRenderer {
                     }
                     m
                 }
-            };
-            for k in 0..C {
-                planes[k][i] = (value[k] + 0.5) as u8;
             }
+        };
+        // Values are within [0, 255]: round to nearest without a saturating cast.
+        let byte = |x: f32| round_to_int(x) as u8;
+        // One zipped loop per plane count: plain slices let the compiler keep everything
+        // in registers (the stores cannot alias the texture).
+        // The rows above the horizon are all sky (the camera only pitches): fill them.
+        let sky_len = self.sky_rows * self.cfg.width;
+        for (plane, &value) in planes.iter_mut().zip(&sky) {
+            plane[..sky_len].fill(byte(value));
+        }
+        let rays = &self.rays[sky_len..];
+        match planes.as_mut_slice() {
+            [grey] => {
+                for (o, ray) in grey[sky_len..].iter_mut().zip(rays) {
+                    *o = byte(shade(ray)[0]);
+                }
+            }
+            [r, g, b] => {
+                let (r, g, b) = (&mut r[sky_len..], &mut g[sky_len..], &mut b[sky_len..]);
+                for (((r, g), b), ray) in r.iter_mut().zip(g.iter_mut()).zip(b.iter_mut()).zip(rays) {
+                    let v = shade(ray);
+                    (*r, *g, *b) = (byte(v[0]), byte(v[1]), byte(v[2]));
+                }
+            }
+            _ => unreachable!("cameras render 1 or 3 planes"),
         }
     }
 
