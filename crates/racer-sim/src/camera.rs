@@ -858,19 +858,40 @@ impl CameraRenderer {
             let floor_t = if dz < 0.0 { mount_z / -dz } else { f32::INFINITY };
             depth[..w].fill(floor_t);
             for obj in prepared.iter().filter(|o| o.rows.0 <= row && row < o.rows.1) {
+                // The vertical slab depends on the row only.
+                let Some(z_slab) = slab_interval(obj.origin[2], dz, 0.0, obj.half[2]) else {
+                    continue;
+                };
                 let (first, end) = obj.cols;
                 for (col, nearest) in depth.iter_mut().enumerate().take(end).skip(first) {
                     let dy = (cx - (col as f32 + 0.5)) / f;
-                    let dir = [obj.cos * dx - obj.sin * dy, obj.sin * dx + obj.cos * dy, dz];
-                    if let Some((t, face)) = slab(obj.origin, dir, obj.half) {
-                        if t < *nearest {
-                            *nearest = t;
-                            let colour = &self.faces[obj.kind][face];
-                            let i = row * w + col;
-                            for k in 0..C {
-                                planes[k][i] = colour[k];
-                            }
-                        }
+                    let bx = obj.cos * dx - obj.sin * dy;
+                    let by = obj.sin * dx + obj.cos * dy;
+                    let Some(x_slab) = slab_interval(obj.origin[0], bx, -obj.half[0], obj.half[0]) else {
+                        continue;
+                    };
+                    let Some(y_slab) = slab_interval(obj.origin[1], by, -obj.half[1], obj.half[1]) else {
+                        continue;
+                    };
+                    let t_in = x_slab.0.max(y_slab.0).max(z_slab.0);
+                    let t_out = x_slab.1.min(y_slab.1).min(z_slab.1);
+                    // Entry distance, 0 when the camera is inside the box.
+                    let t = t_in.max(0.0);
+                    if t > t_out || t >= *nearest {
+                        continue;
+                    }
+                    *nearest = t;
+                    let face = if t_in == z_slab.0 {
+                        2
+                    } else if t_in == x_slab.0 {
+                        0
+                    } else {
+                        1
+                    };
+                    let colour = &self.faces[obj.kind][face];
+                    let i = row * w + col;
+                    for k in 0..C {
+                        planes[k][i] = colour[k];
                     }
                 }
             }
@@ -878,32 +899,16 @@ impl CameraRenderer {
     }
 }
 
-/// Ray `origin + t·dir` against the box [−hx, hx] × [−hy, hy] × [0, hz] (slab test): the
-/// entry distance (0 when starting inside) and the entry face's axis (0: x, 1: y, 2: z).
+/// The parameter interval where `origin + t·dir` lies within [lo, hi] on one axis (with
+/// ±∞ when the ray is parallel and inside), `None` when parallel and outside.
 #[inline(always)]
-fn slab(origin: [f32; 3], dir: [f32; 3], half: [f32; 3]) -> Option<(f32, usize)> {
-    let mut t_in = f32::NEG_INFINITY;
-    let mut t_out = f32::INFINITY;
-    let mut face = 0;
-    for k in 0..3 {
-        let (lo, hi) = if k == 2 { (0.0, half[2]) } else { (-half[k], half[k]) };
-        if dir[k].abs() < 1e-12 {
-            if origin[k] < lo || origin[k] > hi {
-                return None;
-            }
-            continue;
-        }
-        let inv = 1.0 / dir[k];
-        let (t0, t1) = ((lo - origin[k]) * inv, (hi - origin[k]) * inv);
-        let (near, far) = if t0 < t1 { (t0, t1) } else { (t1, t0) };
-        if near > t_in {
-            t_in = near;
-            face = k;
-        }
-        t_out = t_out.min(far);
+fn slab_interval(origin: f32, dir: f32, lo: f32, hi: f32) -> Option<(f32, f32)> {
+    if dir == 0.0 {
+        return (lo <= origin && origin <= hi).then_some((f32::NEG_INFINITY, f32::INFINITY));
     }
-    let t = t_in.max(0.0);
-    (t <= t_out).then_some((t, face))
+    let inv = 1.0 / dir;
+    let (t0, t1) = ((lo - origin) * inv, (hi - origin) * inv);
+    Some(if t0 < t1 { (t0, t1) } else { (t1, t0) })
 }
 
 #[cfg(test)]
