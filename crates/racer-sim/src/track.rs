@@ -77,6 +77,86 @@ pub struct TrackLine {
     /// Arc length at each vertex; `cum[0] = 0`, `cum[n] = length`.
     cum: Vec<f64>,
     length: f64,
+    /// Candidate segments per grid cell, so `project` looks at a handful of segments.
+    grid: SegmentGrid,
+}
+
+/// A uniform grid over a line's neighbourhood listing, for each cell, every segment that can
+/// be the nearest one to some point of the cell. A point in cell c is at most `h` (the
+/// half-diagonal) from c's centre, so a segment whose distance to the centre exceeds the
+/// smallest one by more than 2h can never be nearest there. Queries outside the grid fall
+/// back to scanning every segment; either way the answer is the exact brute-force one.
+#[derive(Debug, Clone)]
+struct SegmentGrid {
+    origin: Vec2,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    /// `starts[k]..starts[k+1]` indexes `segs` for cell k (row-major).
+    starts: Vec<u32>,
+    segs: Vec<u32>,
+}
+
+impl SegmentGrid {
+    const CELL: f64 = 0.2;
+    const MARGIN: f64 = 1.5;
+
+    fn build(pts: &[Vec2]) -> Self {
+        let mut lo = Vec2::new(f64::INFINITY, f64::INFINITY);
+        let mut hi = Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for p in pts {
+            lo = Vec2::new(lo.x.min(p.x), lo.y.min(p.y));
+            hi = Vec2::new(hi.x.max(p.x), hi.y.max(p.y));
+        }
+        let origin = Vec2::new(lo.x - Self::MARGIN, lo.y - Self::MARGIN);
+        let cell = Self::CELL;
+        let nx = ((hi.x - lo.x + 2.0 * Self::MARGIN) / cell).ceil() as usize + 1;
+        let ny = ((hi.y - lo.y + 2.0 * Self::MARGIN) / cell).ceil() as usize + 1;
+        let h = 0.5 * cell * std::f64::consts::SQRT_2;
+        let nseg = pts.len() - 1;
+        let mut starts = Vec::with_capacity(nx * ny + 1);
+        let mut segs = Vec::new();
+        let mut d = vec![0.0; nseg];
+        for j in 0..ny {
+            for i in 0..nx {
+                starts.push(segs.len() as u32);
+                let c = Vec2::new(origin.x + (i as f64 + 0.5) * cell, origin.y + (j as f64 + 0.5) * cell);
+                let mut m = f64::INFINITY;
+                for (k, dk) in d.iter_mut().enumerate() {
+                    *dk = segment_dist_sq(c, pts[k], pts[k + 1]).sqrt();
+                    m = m.min(*dk);
+                }
+                // 1e-9 absorbs rounding in the distances.
+                let bound = m + 2.0 * h + 1e-9;
+                segs.extend((0..nseg).filter(|&k| d[k] <= bound).map(|k| k as u32));
+            }
+        }
+        starts.push(segs.len() as u32);
+        SegmentGrid {
+            origin,
+            cell,
+            nx,
+            ny,
+            starts,
+            segs,
+        }
+    }
+
+    /// The candidate segments for `p`, or `None` outside the grid.
+    #[inline]
+    fn candidates(&self, p: Vec2) -> Option<&[u32]> {
+        let fx = (p.x - self.origin.x) / self.cell;
+        let fy = (p.y - self.origin.y) / self.cell;
+        if !(fx >= 0.0 && fy >= 0.0) {
+            return None;
+        }
+        let (i, j) = (fx as usize, fy as usize);
+        if i >= self.nx || j >= self.ny {
+            return None;
+        }
+        let k = j * self.nx + i;
+        Some(&self.segs[self.starts[k] as usize..self.starts[k + 1] as usize])
+    }
 }
 
 /// The closest point of a [`TrackLine`] to a query point.
@@ -106,7 +186,13 @@ impl TrackLine {
             acc += w[0].dist(w[1]);
             cum.push(acc);
         }
-        TrackLine { pts, cum, length: acc }
+        let grid = SegmentGrid::build(&pts);
+        TrackLine {
+            pts,
+            cum,
+            length: acc,
+            grid,
+        }
     }
 
     /// Vertices, including the closing duplicate.
@@ -127,10 +213,23 @@ impl TrackLine {
 
     /// The closest point on the line (first segment wins a tie, as in GEOS).
     pub fn project(&self, p: Vec2) -> LineProjection {
+        match self.grid.candidates(p) {
+            Some(c) => self.project_among(p, c.iter().map(|&k| k as usize)),
+            None => self.project_among(p, 0..self.pts.len() - 1),
+        }
+    }
+
+    /// `project` by scanning every segment (the reference the grid must agree with).
+    pub fn project_brute_force(&self, p: Vec2) -> LineProjection {
+        self.project_among(p, 0..self.pts.len() - 1)
+    }
+
+    #[inline]
+    fn project_among(&self, p: Vec2, segments: impl Iterator<Item = usize>) -> LineProjection {
         let mut best = f64::INFINITY;
         let mut best_seg = 0;
         let mut best_t = 0.0;
-        for i in 0..self.pts.len() - 1 {
+        for i in segments {
             let a = self.pts[i];
             let b = self.pts[i + 1];
             let d = segment_dist_sq(p, a, b);
@@ -232,6 +331,75 @@ pub struct Track {
     waypoints: Arc<Vec<[f64; 2]>>,
     /// How many rows the file had before duplicate centre points were removed.
     file_rows: usize,
+    /// Pre-classified cells for `on_road`.
+    road: RoadGrid,
+}
+
+/// Cells of the plane that lie wholly on or wholly off the road (no border within the
+/// cell's half-diagonal of its centre), so `on_road` needs the exact polygon test only near
+/// the borders.
+#[derive(Debug, Clone)]
+struct RoadGrid {
+    origin: Vec2,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    /// 0 off the road, 1 on it, 2 mixed (test exactly).
+    class: Vec<u8>,
+}
+
+impl RoadGrid {
+    const CELL: f64 = 0.05;
+    const MIXED: u8 = 2;
+
+    fn build(inner: &TrackLine, outer: &TrackLine) -> Self {
+        let mut lo = Vec2::new(f64::INFINITY, f64::INFINITY);
+        let mut hi = Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for p in outer.points().iter().chain(inner.points()) {
+            lo = Vec2::new(lo.x.min(p.x), lo.y.min(p.y));
+            hi = Vec2::new(hi.x.max(p.x), hi.y.max(p.y));
+        }
+        let margin = 0.5;
+        let origin = Vec2::new(lo.x - margin, lo.y - margin);
+        let cell = Self::CELL;
+        let nx = ((hi.x - lo.x + 2.0 * margin) / cell).ceil() as usize;
+        let ny = ((hi.y - lo.y + 2.0 * margin) / cell).ceil() as usize;
+        let h = 0.5 * cell * std::f64::consts::SQRT_2 + 1e-9;
+        let mut class = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = Vec2::new(origin.x + (i as f64 + 0.5) * cell, origin.y + (j as f64 + 0.5) * cell);
+                let near = inner.project(c).dist.min(outer.project(c).dist) <= h;
+                class.push(if near {
+                    Self::MIXED
+                } else {
+                    (point_in_ring(c, outer.ring()) && !point_in_ring(c, inner.ring())) as u8
+                });
+            }
+        }
+        RoadGrid {
+            origin,
+            cell,
+            nx,
+            ny,
+            class,
+        }
+    }
+
+    /// The cell's class, or `MIXED` outside the grid.
+    #[inline]
+    fn class(&self, p: Vec2) -> u8 {
+        let fx = (p.x - self.origin.x) / self.cell;
+        let fy = (p.y - self.origin.y) / self.cell;
+        if !(fx >= 0.0 && fy >= 0.0) {
+            return Self::MIXED;
+        }
+        let (i, j) = (fx as usize, fy as usize);
+        if i >= self.nx || j >= self.ny {
+            return Self::MIXED;
+        }
+        self.class[j * self.nx + i]
+    }
 }
 
 /// How to read a track file.
@@ -405,12 +573,16 @@ impl Track {
         ndists.push(1.0);
         let waypoints = Arc::new(center.points().iter().map(|p| [p.x, p.y]).collect());
         let is_ccw = center.is_ccw();
+        let inner = TrackLine::new(inner);
+        let outer = TrackLine::new(outer);
+        let road = RoadGrid::build(&inner, &outer);
         Track {
             name: name.to_string(),
             reversed,
             is_ccw,
-            inner: TrackLine::new(inner),
-            outer: TrackLine::new(outer),
+            inner,
+            outer,
+            road,
             inner_lane: TrackLine::new(inner_lane),
             outer_lane: TrackLine::new(outer_lane),
             center,
@@ -519,6 +691,14 @@ impl Track {
 
     /// Whether a point is inside the road polygon (outer border, with the inner border as a hole).
     pub fn on_road(&self, p: Vec2) -> bool {
+        match self.road.class(p) {
+            RoadGrid::MIXED => self.on_road_exact(p),
+            c => c == 1,
+        }
+    }
+
+    /// `on_road` by the polygon test alone (the reference the grid must agree with).
+    pub fn on_road_exact(&self, p: Vec2) -> bool {
         point_in_ring(p, self.outer.ring()) && !point_in_ring(p, self.inner.ring())
     }
 
@@ -641,8 +821,23 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    fn wide() -> Track {
-        Track::builtin("reInvent2019_wide", LoadOptions::default()).unwrap()
+    /// Loaded once: property tests query the same tracks hundreds of times.
+    fn cached(name: &'static str) -> &'static Track {
+        use std::collections::HashMap;
+        use std::sync::{Mutex, OnceLock};
+        static CACHE: OnceLock<Mutex<HashMap<&'static str, &'static Track>>> = OnceLock::new();
+        let mut m = CACHE.get_or_init(Default::default).lock().unwrap();
+        m.entry(name)
+            .or_insert_with(|| Box::leak(Box::new(Track::builtin(name, LoadOptions::default()).unwrap())))
+    }
+
+    fn wide() -> &'static Track {
+        cached("reInvent2019_wide")
+    }
+
+    fn wide_reversed() -> &'static Track {
+        static R: std::sync::OnceLock<Track> = std::sync::OnceLock::new();
+        R.get_or_init(|| wide().reversed())
     }
 
     /// A 4 × 2 m rectangle track, 1 m wide, CCW, with a start on the bottom edge.
@@ -851,9 +1046,29 @@ mod tests {
         }
 
         #[test]
+        fn grid_projection_equals_brute_force(px in -2.0..10.0f64, py in -2.0..7.5f64) {
+            for name in ["reInvent2019_wide", "Vegas_track"] {
+                let t = cached(name);
+                let p = Vec2::new(px, py);
+                for line in [t.center(), t.inner_border(), t.outer_border(), t.inner_lane()] {
+                    prop_assert_eq!(line.project(p), line.project_brute_force(p));
+                }
+            }
+        }
+
+        #[test]
+        fn road_grid_equals_polygon_test(px in -1.0..9.5f64, py in -1.0..7.0f64) {
+            for name in ["reInvent2019_wide", "reInvent2019_track"] {
+                let t = cached(name);
+                let p = Vec2::new(px, py);
+                prop_assert_eq!(t.on_road(p), t.on_road_exact(p));
+            }
+        }
+
+        #[test]
         fn reversed_projection_mirrors_arc_length(s in 0.01..16.6f64) {
             let t = wide();
-            let r = t.reversed();
+            let r = wide_reversed();
             let p = t.center().point_at(s);
             let sf = t.locate(p).s;
             let sr = r.locate(p).s;
@@ -874,7 +1089,7 @@ mod tests {
         #[test]
         fn left_of_center_flips_with_direction(s in 0.0..16.63f64, off in 0.05..0.45f64) {
             let t = wide();
-            let r = t.reversed();
+            let r = wide_reversed();
             let c = t.center().point_at(s);
             let left = t.center().direction_at(s).perp();
             let p = c + left * off;   // left of travel in the forward (CCW) direction
