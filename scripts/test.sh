@@ -3,6 +3,8 @@
 # Formatting and lints first: they fail in seconds, the tests take minutes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# libtorch for racer-rl (tch): installed once into .deps/, a no-op afterwards.
+bash scripts/setup-libtorch.sh
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --release -- -D warnings
 cargo test --workspace --release

@@ -1,0 +1,8 @@
+//! Small reference environments behind the same [`racer_sim::vector::VectorEnv`] interface
+//! as the racing simulator, used by the learner's smoke tests.
+
+pub mod cartpole;
+pub mod target;
+
+pub use cartpole::CartPole;
+pub use target::Target1D;

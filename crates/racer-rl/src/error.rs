@@ -1,0 +1,53 @@
+//! The learner's error type.
+
+use racer_sim::vector::EnvError;
+
+/// Everything that can go wrong in racer-rl. User input (configs, checkpoints, specs) is
+/// reported here, never by a panic.
+#[derive(Debug, thiserror::Error)]
+pub enum RlError {
+    /// libtorch reported an error.
+    #[error("torch: {0}")]
+    Torch(#[from] tch::TchError),
+    /// The environment refused a step.
+    #[error("environment: {0}")]
+    Env(#[from] EnvError),
+    /// File-system error, with the path involved.
+    #[error("{path}: {source}")]
+    Io {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A JSON file could not be read or written.
+    #[error("{path}: {source}")]
+    Json {
+        path: std::path::PathBuf,
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A configuration value is out of range.
+    #[error("invalid config: {0}")]
+    Config(String),
+    /// The observation layout has no encoder (e.g. an unknown image part).
+    #[error("unsupported observation: {0}")]
+    UnsupportedObservation(String),
+    /// The action space cannot be handled (e.g. Discrete with n = 0).
+    #[error("unsupported action space: {0}")]
+    UnsupportedAction(String),
+    /// A checkpoint does not fit the network, observation or action layout it is loaded into.
+    #[error("checkpoint {path} does not fit: {what}")]
+    CheckpointMismatch { path: std::path::PathBuf, what: String },
+    /// CUDA was requested but is not available.
+    #[error("device 'cuda' requested but CUDA is not available to libtorch")]
+    CudaUnavailable,
+}
+
+impl RlError {
+    pub(crate) fn io(path: impl Into<std::path::PathBuf>, source: std::io::Error) -> Self {
+        RlError::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}

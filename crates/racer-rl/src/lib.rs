@@ -1,0 +1,37 @@
+//! racer-rl: the PPO learner of racer (paper §3, Algorithm 1, Table 3).
+//!
+//! The learner talks to environments only through [`racer_sim::vector::VectorEnv`]. One
+//! iteration, in the paper's order ([`Trainer::train_iteration`]): collect a fixed-length
+//! rollout from N envs ([`rollout`]), bootstrap truncations and compute GAE ([`gae`]), run
+//! `epochs` of shuffled minibatch updates with the clipped surrogate, clipped value loss and
+//! entropy bonus ([`ppo`]), and report SB3/CleanRL-named metrics ([`metrics`]).
+//!
+//! - [`policy`]: the paper's stereo-CNN + LiDAR encoder (or an MLP for vector observations)
+//!   and separate actor/critic heads, built from a `tch::nn::Path` so layer names are the
+//!   checkpoint keys.
+//! - [`checkpoint`]: safetensors weights + a JSON description, resume and warm-start.
+//! - [`envs`]: CartPole-v1 (gymnasium's dynamics) and a 1-D continuous task, for smoke tests.
+//!
+//! libtorch comes from `scripts/setup-libtorch.sh` (see `.cargo/config.toml`).
+
+pub mod adam;
+pub mod bench;
+pub mod checkpoint;
+pub mod device;
+pub mod envs;
+pub mod error;
+pub mod eval;
+pub mod gae;
+pub mod metrics;
+pub mod policy;
+pub mod ppo;
+pub mod rollout;
+pub mod tensorboard;
+
+pub use checkpoint::{CheckpointMeta, LoadMode};
+pub use device::DeviceChoice;
+pub use error::RlError;
+pub use eval::{evaluate, EvalStats};
+pub use metrics::MetricsLogger;
+pub use policy::{Policy, PolicyConfig};
+pub use ppo::{IterationStats, PpoConfig, Trainer, TrainerConfig};

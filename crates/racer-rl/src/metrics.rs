@@ -1,0 +1,125 @@
+//! Per-iteration metrics: `progress.csv` (SB3's file name and column names; the file is
+//! rewritten with a wider header when new columns appear, as SB3 does), `progress.jsonl`,
+//! and a TensorBoard event file, all under one log directory.
+
+use std::collections::BTreeMap;
+use std::fs::{File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::tensorboard::EventWriter;
+use crate::RlError;
+
+/// Writes one row of scalars per iteration to CSV, JSON lines and TensorBoard.
+pub struct MetricsLogger {
+    dir: PathBuf,
+    columns: Vec<String>,
+    rows: Vec<BTreeMap<String, f64>>,
+    jsonl: File,
+    tb: EventWriter,
+}
+
+impl MetricsLogger {
+    /// Creates (or appends to) the logs in `dir`.
+    pub fn create(dir: &Path) -> Result<Self, RlError> {
+        std::fs::create_dir_all(dir).map_err(|e| RlError::io(dir, e))?;
+        let jp = dir.join("progress.jsonl");
+        let jsonl = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&jp)
+            .map_err(|e| RlError::io(&jp, e))?;
+        Ok(MetricsLogger {
+            dir: dir.to_path_buf(),
+            columns: Vec::new(),
+            rows: Vec::new(),
+            jsonl,
+            tb: EventWriter::create(dir)?,
+        })
+    }
+
+    /// The log directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Logs one row at `step` (the global env step, TensorBoard's x axis).
+    pub fn log(&mut self, step: u64, scalars: &[(String, f64)]) -> Result<(), RlError> {
+        let row: BTreeMap<String, f64> = scalars.iter().cloned().collect();
+        let widened = scalars.iter().any(|(k, _)| !self.columns.contains(k));
+        for (k, _) in scalars {
+            if !self.columns.contains(k) {
+                self.columns.push(k.clone());
+            }
+        }
+        self.rows.push(row.clone());
+        let csv = self.dir.join("progress.csv");
+        if widened || self.rows.len() == 1 {
+            let mut f = File::create(&csv).map_err(|e| RlError::io(&csv, e))?;
+            let mut text = self.columns.join(",");
+            text.push('\n');
+            for r in &self.rows {
+                text.push_str(&self.csv_line(r));
+            }
+            f.write_all(text.as_bytes()).map_err(|e| RlError::io(&csv, e))?;
+        } else {
+            let mut f = OpenOptions::new()
+                .append(true)
+                .open(&csv)
+                .map_err(|e| RlError::io(&csv, e))?;
+            f.write_all(self.csv_line(&row).as_bytes())
+                .map_err(|e| RlError::io(&csv, e))?;
+        }
+        let obj: serde_json::Map<String, serde_json::Value> = scalars
+            .iter()
+            .map(|(k, v)| {
+                (
+                    k.clone(),
+                    serde_json::Number::from_f64(*v)
+                        .map(serde_json::Value::Number)
+                        .unwrap_or(serde_json::Value::Null),
+                )
+            })
+            .collect();
+        let jp = self.dir.join("progress.jsonl");
+        writeln!(self.jsonl, "{}", serde_json::Value::Object(obj)).map_err(|e| RlError::io(&jp, e))?;
+        self.tb.add_scalars(step as i64, scalars)?;
+        self.tb.flush()
+    }
+
+    fn csv_line(&self, r: &BTreeMap<String, f64>) -> String {
+        let mut s: String = self
+            .columns
+            .iter()
+            .map(|c| r.get(c).map(|v| format!("{v}")).unwrap_or_default())
+            .collect::<Vec<_>>()
+            .join(",");
+        s.push('\n');
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_widens_header() {
+        let dir = std::env::temp_dir().join(format!("racer-metrics-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut m = MetricsLogger::create(&dir).unwrap();
+        m.log(1, &[("a".into(), 1.0)]).unwrap();
+        m.log(2, &[("a".into(), 2.0), ("b".into(), 3.0)]).unwrap();
+        m.log(3, &[("a".into(), 4.0), ("b".into(), 5.0)]).unwrap();
+        let csv = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
+        assert_eq!(csv, "a,b\n1,\n2,3\n4,5\n");
+        assert_eq!(
+            std::fs::read_to_string(dir.join("progress.jsonl"))
+                .unwrap()
+                .lines()
+                .count(),
+            3
+        );
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}

@@ -1,0 +1,736 @@
+//! The actor-critic network (paper §3.1 "Function approximation").
+//!
+//! The encoder is chosen from the [`ObsSpec`]:
+//! - DeepRacer sensors (`STEREO_CAMERAS` u8 `[2, H, W]`, `FRONT_FACING_CAMERA` u8 `[3, H, W]`,
+//!   `LIDAR` f32 `[64]`, any subset): each camera image is scaled from 0–255 to [0, 1] (the
+//!   paper's pitfall); each stereo eye has its own 2-D CNN, the two maps are concatenated along
+//!   channels and go through another 2-D CNN, are flattened and projected to 96; the single RGB
+//!   camera is one 3-channel CNN branch with the same shape; LiDAR goes through a 1-D CNN to 32.
+//!   Latent = concatenation (128 for stereo + LiDAR).
+//! - Plain vector observations (only f32 parts, e.g. CartPole's `state`): an MLP.
+//!
+//! Two separate heads (actor, critic) each with hidden layers of width 128 and tanh; orthogonal
+//! init with gain √2 on hidden layers, 0.01 on the actor output, 1.0 on the critic output,
+//! biases 0 (CleanRL's `layer_init`). Variable names (`encoder.stereo.left.conv1.weight`,
+//! `actor.out.bias`, `actor.log_std`, …) are the checkpoint contract: see [`Policy::layout`].
+
+use racer_sim::vector::{ActionSpec, ObsDtype, ObsPart, ObsSpec};
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, Module};
+use tch::{Kind, Tensor};
+
+use crate::RlError;
+
+/// A convolution: output channels, kernel size, stride (no padding).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ConvSpec {
+    pub out_channels: i64,
+    pub kernel: i64,
+    pub stride: i64,
+}
+
+impl ConvSpec {
+    const fn new(out_channels: i64, kernel: i64, stride: i64) -> Self {
+        ConvSpec {
+            out_channels,
+            kernel,
+            stride,
+        }
+    }
+    /// Output length along one axis for an input of length `n`.
+    pub fn out_len(&self, n: i64) -> i64 {
+        if n < self.kernel {
+            0
+        } else {
+            (n - self.kernel) / self.stride + 1
+        }
+    }
+}
+
+/// Hidden-layer activation of the MLP encoder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    Tanh,
+    Relu,
+}
+
+impl Activation {
+    fn apply(self, x: &Tensor) -> Tensor {
+        match self {
+            Activation::Tanh => x.tanh(),
+            Activation::Relu => x.relu(),
+        }
+    }
+}
+
+/// Layer sizes. Defaults are the paper's (Table 3) and the benchmarked conv sizes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PolicyConfig {
+    /// First conv of each camera branch (per stereo eye): 16 channels, k8, s4.
+    pub camera_conv1: ConvSpec,
+    /// Second conv of each camera branch: 32 channels, k4, s2.
+    pub camera_conv2: ConvSpec,
+    /// Conv over the channel-concatenated eyes (or the RGB branch's third conv): 64, k3, s1.
+    pub camera_fuse_conv: ConvSpec,
+    /// Camera projection width (96).
+    pub camera_latent: i64,
+    /// First LiDAR Conv1d: 16 channels, k5, s2.
+    pub lidar_conv1: ConvSpec,
+    /// Second LiDAR Conv1d: 32 channels, k3, s2.
+    pub lidar_conv2: ConvSpec,
+    /// LiDAR projection width (32).
+    pub lidar_latent: i64,
+    /// Hidden widths of the MLP encoder for vector observations (`[64, 64]`); empty feeds the
+    /// raw vector to the heads.
+    pub mlp_hidden: Vec<i64>,
+    /// Activation of the MLP encoder (tanh).
+    pub mlp_activation: Activation,
+    /// Hidden widths of each head, tanh (`[128]`: one hidden layer of width 128).
+    pub head_hidden: Vec<i64>,
+    /// Initial log σ of the Gaussian head for continuous actions (−0.5).
+    pub log_std_init: f64,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        PolicyConfig {
+            camera_conv1: ConvSpec::new(16, 8, 4),
+            camera_conv2: ConvSpec::new(32, 4, 2),
+            camera_fuse_conv: ConvSpec::new(64, 3, 1),
+            camera_latent: 96,
+            lidar_conv1: ConvSpec::new(16, 5, 2),
+            lidar_conv2: ConvSpec::new(32, 3, 2),
+            lidar_latent: 32,
+            mlp_hidden: vec![64, 64],
+            mlp_activation: Activation::Tanh,
+            head_hidden: vec![128],
+            log_std_init: -0.5,
+        }
+    }
+}
+
+/// Observation batch on the network's device: `f32` `[B, f32_len]` and `u8` `[B, u8_len]`.
+pub struct ObsTensors {
+    pub f32: Tensor,
+    pub u8: Tensor,
+}
+
+impl ObsTensors {
+    /// Uploads an [`racer_sim::vector::ObsBatch`].
+    pub fn from_batch(batch: &racer_sim::vector::ObsBatch, device: tch::Device) -> Self {
+        let n = batch.num_envs as i64;
+        ObsTensors {
+            f32: Tensor::from_slice(&batch.f32_data)
+                .view([n, batch.f32_len as i64])
+                .to_device(device),
+            u8: Tensor::from_slice(&batch.u8_data)
+                .view([n, batch.u8_len as i64])
+                .to_device(device),
+        }
+    }
+    /// Rows `index` (an i64 tensor) of both buffers.
+    pub fn select(&self, index: &Tensor) -> Self {
+        ObsTensors {
+            f32: self.f32.index_select(0, index),
+            u8: self.u8.index_select(0, index),
+        }
+    }
+    /// Number of rows.
+    pub fn len(&self) -> i64 {
+        self.f32.size()[0]
+    }
+    /// True when there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+fn ortho(gain: f64) -> nn::Init {
+    nn::Init::Orthogonal { gain }
+}
+
+fn linear(p: nn::Path, i: i64, o: i64, gain: f64) -> nn::Linear {
+    nn::linear(
+        p,
+        i,
+        o,
+        nn::LinearConfig {
+            ws_init: ortho(gain),
+            bs_init: Some(nn::Init::Const(0.0)),
+            bias: true,
+        },
+    )
+}
+
+fn conv_cfg(c: &ConvSpec) -> nn::ConvConfig {
+    // tch 0.26's `Init::Orthogonal` at creation returns the flattened 2-D matrix for a conv
+    // kernel, so kernels are created at 0 and re-initialised in place (`Tensor::init` keeps
+    // the shape) by `conv2d`/`conv1d` below.
+    nn::ConvConfig {
+        stride: c.stride,
+        ws_init: nn::Init::Const(0.0),
+        bs_init: nn::Init::Const(0.0),
+        ..Default::default()
+    }
+}
+
+fn conv2d(p: nn::Path, i: i64, c: &ConvSpec) -> nn::Conv2D {
+    let mut conv = nn::conv2d(p, i, c.out_channels, c.kernel, conv_cfg(c));
+    tch::no_grad(|| conv.ws.init(ortho(2f64.sqrt())));
+    conv
+}
+
+fn conv1d(p: nn::Path, i: i64, c: &ConvSpec) -> nn::Conv1D {
+    let mut conv = nn::conv1d(p, i, c.out_channels, c.kernel, conv_cfg(c));
+    tch::no_grad(|| conv.ws.init(ortho(2f64.sqrt())));
+    conv
+}
+
+/// Slice of one part out of a batch row buffer: `[B, len]`.
+fn part_slice(buf: &Tensor, part: &ObsPart) -> Tensor {
+    buf.narrow(1, part.offset as i64, part.len() as i64)
+}
+
+#[derive(Debug)]
+struct CameraCnn {
+    conv1: nn::Conv2D,
+    conv2: nn::Conv2D,
+}
+
+impl CameraCnn {
+    fn new(p: nn::Path, in_ch: i64, cfg: &PolicyConfig) -> Self {
+        CameraCnn {
+            conv1: conv2d(&p / "conv1", in_ch, &cfg.camera_conv1),
+            conv2: conv2d(&p / "conv2", cfg.camera_conv1.out_channels, &cfg.camera_conv2),
+        }
+    }
+    fn forward(&self, x: &Tensor) -> Tensor {
+        x.apply(&self.conv1).relu().apply(&self.conv2).relu()
+    }
+}
+
+/// A camera branch: the stereo pair (two eye CNNs + fuse conv) or one RGB CNN, then a projection.
+#[derive(Debug)]
+struct CameraBranch {
+    part: ObsPart,
+    eyes: Vec<CameraCnn>,
+    fuse: nn::Conv2D,
+    proj: nn::Linear,
+    shape: [i64; 3],
+}
+
+impl CameraBranch {
+    fn new(p: nn::Path, part: &ObsPart, cfg: &PolicyConfig) -> Result<Self, RlError> {
+        let stereo = part.name == "STEREO_CAMERAS";
+        let want_ch = if stereo { 2 } else { 3 };
+        if part.dtype != ObsDtype::U8 || part.shape.len() != 3 || part.shape[0] != want_ch {
+            return Err(RlError::UnsupportedObservation(format!(
+                "{} must be u8 [{want_ch}, H, W], got {:?} {:?}",
+                part.name, part.dtype, part.shape
+            )));
+        }
+        let (c, h, w) = (part.shape[0] as i64, part.shape[1] as i64, part.shape[2] as i64);
+        let (mut oh, mut ow) = (h, w);
+        for conv in [&cfg.camera_conv1, &cfg.camera_conv2, &cfg.camera_fuse_conv] {
+            oh = conv.out_len(oh);
+            ow = conv.out_len(ow);
+        }
+        if oh <= 0 || ow <= 0 {
+            return Err(RlError::UnsupportedObservation(format!(
+                "{} image {h}×{w} is too small for the CNN",
+                part.name
+            )));
+        }
+        let flat = cfg.camera_fuse_conv.out_channels * oh * ow;
+        let eyes: Vec<CameraCnn> = if stereo {
+            vec![
+                CameraCnn::new(&p / "left", 1, cfg),
+                CameraCnn::new(&p / "right", 1, cfg),
+            ]
+        } else {
+            vec![CameraCnn::new(&p / "rgb", 3, cfg)]
+        };
+        let fuse_in = cfg.camera_conv2.out_channels * eyes.len() as i64;
+        let fuse = conv2d(&p / "fuse", fuse_in, &cfg.camera_fuse_conv);
+        let proj = linear(&p / "proj", flat, cfg.camera_latent, 2f64.sqrt());
+        Ok(CameraBranch {
+            part: part.clone(),
+            eyes,
+            fuse,
+            proj,
+            shape: [c, h, w],
+        })
+    }
+
+    fn forward(&self, u8_buf: &Tensor) -> Tensor {
+        let b = u8_buf.size()[0];
+        let [c, h, w] = self.shape;
+        // The paper's pitfall: scale 0–255 to [0, 1] before the CNN.
+        let img = part_slice(u8_buf, &self.part).view([b, c, h, w]).to_kind(Kind::Float) / 255.0;
+        let maps: Vec<Tensor> = if self.eyes.len() == 2 {
+            (0..2)
+                .map(|e| self.eyes[e as usize].forward(&img.narrow(1, e, 1)))
+                .collect()
+        } else {
+            vec![self.eyes[0].forward(&img)]
+        };
+        let x = if maps.len() == 1 {
+            maps.into_iter().next().unwrap_or_else(|| img.shallow_clone())
+        } else {
+            Tensor::cat(&maps, 1)
+        };
+        x.apply(&self.fuse).relu().flatten(1, -1).apply(&self.proj).relu()
+    }
+}
+
+#[derive(Debug)]
+struct LidarBranch {
+    part: ObsPart,
+    conv1: nn::Conv1D,
+    conv2: nn::Conv1D,
+    proj: nn::Linear,
+}
+
+impl LidarBranch {
+    fn new(p: nn::Path, part: &ObsPart, cfg: &PolicyConfig) -> Result<Self, RlError> {
+        if part.dtype != ObsDtype::F32 || part.shape.len() != 1 {
+            return Err(RlError::UnsupportedObservation(format!(
+                "LIDAR must be f32 [n], got {:?} {:?}",
+                part.dtype, part.shape
+            )));
+        }
+        let n = part.shape[0] as i64;
+        let out = cfg.lidar_conv2.out_len(cfg.lidar_conv1.out_len(n));
+        if out <= 0 {
+            return Err(RlError::UnsupportedObservation(format!(
+                "LIDAR with {n} beams is too short for the 1-D CNN"
+            )));
+        }
+        let c1 = &cfg.lidar_conv1;
+        let c2 = &cfg.lidar_conv2;
+        Ok(LidarBranch {
+            part: part.clone(),
+            conv1: conv1d(&p / "conv1", 1, c1),
+            conv2: conv1d(&p / "conv2", c1.out_channels, c2),
+            proj: linear(&p / "proj", c2.out_channels * out, cfg.lidar_latent, 2f64.sqrt()),
+        })
+    }
+    fn forward(&self, f32_buf: &Tensor) -> Tensor {
+        let x = part_slice(f32_buf, &self.part).unsqueeze(1);
+        x.apply(&self.conv1)
+            .relu()
+            .apply(&self.conv2)
+            .relu()
+            .flatten(1, -1)
+            .apply(&self.proj)
+            .relu()
+    }
+}
+
+#[derive(Debug)]
+#[allow(clippy::large_enum_variant)] // built once per policy
+enum Encoder {
+    Sensors {
+        cameras: Vec<CameraBranch>,
+        lidar: Option<LidarBranch>,
+    },
+    Mlp {
+        parts: Vec<ObsPart>,
+        layers: Vec<nn::Linear>,
+        act: Activation,
+    },
+}
+
+impl Encoder {
+    fn new(p: nn::Path, spec: &ObsSpec, cfg: &PolicyConfig) -> Result<(Self, i64), RlError> {
+        let sensor_names = ["STEREO_CAMERAS", "FRONT_FACING_CAMERA", "LIDAR"];
+        if spec.parts.is_empty() {
+            return Err(RlError::UnsupportedObservation(
+                "the observation spec has no parts".into(),
+            ));
+        }
+        if spec.parts.iter().any(|q| sensor_names.contains(&q.name.as_str())) {
+            let mut cameras = Vec::new();
+            let mut lidar = None;
+            let mut latent = 0;
+            for part in &spec.parts {
+                match part.name.as_str() {
+                    "STEREO_CAMERAS" => cameras.push(CameraBranch::new(&p / "stereo", part, cfg)?),
+                    "FRONT_FACING_CAMERA" => cameras.push(CameraBranch::new(&p / "front", part, cfg)?),
+                    "LIDAR" => lidar = Some(LidarBranch::new(&p / "lidar", part, cfg)?),
+                    other => {
+                        return Err(RlError::UnsupportedObservation(format!(
+                            "part '{other}' next to DeepRacer sensors has no encoder"
+                        )))
+                    }
+                }
+            }
+            latent += cfg.camera_latent * cameras.len() as i64;
+            if lidar.is_some() {
+                latent += cfg.lidar_latent;
+            }
+            return Ok((Encoder::Sensors { cameras, lidar }, latent));
+        }
+        if let Some(u) = spec.parts.iter().find(|q| q.dtype == ObsDtype::U8) {
+            return Err(RlError::UnsupportedObservation(format!(
+                "u8 part '{}' is not a known camera",
+                u.name
+            )));
+        }
+        let mut dim = spec.f32_len as i64;
+        let mut layers = Vec::new();
+        let mlp = &p / "mlp";
+        for (k, &h) in cfg.mlp_hidden.iter().enumerate() {
+            layers.push(linear(&mlp / k, dim, h, 2f64.sqrt()));
+            dim = h;
+        }
+        Ok((
+            Encoder::Mlp {
+                parts: spec.parts.clone(),
+                layers,
+                act: cfg.mlp_activation,
+            },
+            dim,
+        ))
+    }
+
+    fn forward(&self, obs: &ObsTensors) -> Tensor {
+        match self {
+            Encoder::Sensors { cameras, lidar } => {
+                let mut feats: Vec<Tensor> = cameras.iter().map(|c| c.forward(&obs.u8)).collect();
+                if let Some(l) = lidar {
+                    feats.push(l.forward(&obs.f32));
+                }
+                Tensor::cat(&feats, 1)
+            }
+            Encoder::Mlp { parts, layers, act } => {
+                // Parts are laid out contiguously in the f32 row, in spec order.
+                let _ = parts;
+                let mut x = obs.f32.shallow_clone();
+                for l in layers {
+                    x = act.apply(&x.apply(l));
+                }
+                x
+            }
+        }
+    }
+}
+
+/// A head: tanh hidden layers then a linear output.
+#[derive(Debug)]
+struct Head {
+    hidden: Vec<nn::Linear>,
+    out: nn::Linear,
+}
+
+impl Head {
+    fn new(p: nn::Path, latent: i64, hidden: &[i64], out_dim: i64, out_gain: f64) -> Self {
+        let mut dim = latent;
+        let hp = &p / "hidden";
+        let hidden = hidden
+            .iter()
+            .enumerate()
+            .map(|(k, &h)| {
+                let l = linear(&hp / k, dim, h, 2f64.sqrt());
+                dim = h;
+                l
+            })
+            .collect();
+        Head {
+            hidden,
+            out: linear(&p / "out", dim, out_dim, out_gain),
+        }
+    }
+    fn forward(&self, x: &Tensor) -> Tensor {
+        let mut x = x.shallow_clone();
+        for l in &self.hidden {
+            x = x.apply(l).tanh();
+        }
+        self.out.forward(&x)
+    }
+}
+
+/// The action distribution's family.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActionKind {
+    /// Categorical over `n` actions.
+    Discrete(i64),
+    /// Diagonal Gaussian of this dimension.
+    Continuous(i64),
+}
+
+/// The actor-critic network. Build with [`Policy::new`] on a `VarStore`'s root path.
+#[derive(Debug)]
+pub struct Policy {
+    encoder: Encoder,
+    actor: Head,
+    critic: Head,
+    log_std: Option<Tensor>,
+    kind: ActionKind,
+    latent_dim: i64,
+}
+
+/// Distribution outputs for a batch: logits (discrete) or means (continuous), and values.
+pub struct PolicyOutput {
+    /// `[B, n]` logits or `[B, dim]` means.
+    pub dist: Tensor,
+    /// `[B]` state values.
+    pub value: Tensor,
+}
+
+impl Policy {
+    /// Builds the network under `p` for this observation and action space.
+    pub fn new(p: &nn::Path, obs: &ObsSpec, action: &ActionSpec, cfg: &PolicyConfig) -> Result<Self, RlError> {
+        let kind = match action {
+            ActionSpec::Discrete { n } if *n > 0 => ActionKind::Discrete(*n as i64),
+            ActionSpec::Continuous { low, high } if !low.is_empty() && low.len() == high.len() => {
+                ActionKind::Continuous(low.len() as i64)
+            }
+            other => return Err(RlError::UnsupportedAction(format!("{other:?}"))),
+        };
+        if cfg.head_hidden.iter().chain(&cfg.mlp_hidden).any(|&h| h <= 0)
+            || cfg.camera_latent <= 0
+            || cfg.lidar_latent <= 0
+        {
+            return Err(RlError::Config("layer widths must be positive".into()));
+        }
+        let (encoder, latent_dim) = Encoder::new(p / "encoder", obs, cfg)?;
+        if latent_dim <= 0 {
+            return Err(RlError::UnsupportedObservation(
+                "the observation has no elements".into(),
+            ));
+        }
+        let (out_dim, log_std) = match kind {
+            ActionKind::Discrete(n) => (n, None),
+            ActionKind::Continuous(d) => (
+                d,
+                Some((p / "actor").var("log_std", &[d], nn::Init::Const(cfg.log_std_init))),
+            ),
+        };
+        Ok(Policy {
+            encoder,
+            actor: Head::new(p / "actor", latent_dim, &cfg.head_hidden, out_dim, 0.01),
+            critic: Head::new(p / "critic", latent_dim, &cfg.head_hidden, 1, 1.0),
+            log_std,
+            kind,
+            latent_dim,
+        })
+    }
+
+    /// Discrete or continuous, with its size.
+    pub fn action_kind(&self) -> ActionKind {
+        self.kind
+    }
+
+    /// Width of the encoder's latent (128 for stereo + LiDAR).
+    pub fn latent_dim(&self) -> i64 {
+        self.latent_dim
+    }
+
+    /// The Gaussian head's log σ (`[dim]`), for continuous actions.
+    pub fn log_std(&self) -> Option<&Tensor> {
+        self.log_std.as_ref()
+    }
+
+    /// Distribution parameters and values for a batch.
+    pub fn forward(&self, obs: &ObsTensors) -> PolicyOutput {
+        let z = self.encoder.forward(obs);
+        PolicyOutput {
+            dist: self.actor.forward(&z),
+            value: self.critic.forward(&z).squeeze_dim(-1),
+        }
+    }
+
+    /// State values `[B]`.
+    pub fn value(&self, obs: &ObsTensors) -> Tensor {
+        let z = self.encoder.forward(obs);
+        self.critic.forward(&z).squeeze_dim(-1)
+    }
+
+    /// Log-probabilities `[B]` of `actions` (i64 `[B]` or f32 `[B, dim]`), entropies `[B]`
+    /// and values `[B]`, with gradients: what the PPO update needs.
+    pub fn evaluate_actions(&self, obs: &ObsTensors, actions: &Tensor) -> (Tensor, Tensor, Tensor) {
+        let out = self.forward(obs);
+        let (logp, entropy) = self.log_prob_entropy(&out.dist, actions);
+        (logp, entropy, out.value)
+    }
+
+    /// Log-probabilities and entropies of `actions` under distribution parameters `dist`.
+    pub fn log_prob_entropy(&self, dist: &Tensor, actions: &Tensor) -> (Tensor, Tensor) {
+        match (&self.kind, &self.log_std) {
+            (ActionKind::Discrete(_), _) => {
+                let logp_all = dist.log_softmax(-1, Kind::Float);
+                let logp = logp_all.gather(1, &actions.unsqueeze(-1), false).squeeze_dim(-1);
+                let entropy = -(logp_all.exp() * &logp_all).sum_dim_intlist(-1, false, Kind::Float);
+                (logp, entropy)
+            }
+            (ActionKind::Continuous(d), Some(log_std)) => {
+                let z = (actions - dist) * (-log_std).exp();
+                let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+                let logp = (z.square() * -0.5 - log_std - half_log_2pi).sum_dim_intlist(-1, false, Kind::Float);
+                let entropy =
+                    (log_std.sum(Kind::Float) + (*d as f64) * (0.5 + half_log_2pi)).expand([dist.size()[0]], false);
+                (logp, entropy)
+            }
+            (ActionKind::Continuous(_), None) => unreachable!("continuous policies always have log_std"),
+        }
+    }
+
+    /// `(name, shape)` of every variable in `vs`, sorted: the checkpoint layout.
+    pub fn layout(vs: &nn::VarStore) -> Vec<(String, Vec<i64>)> {
+        let mut v: Vec<(String, Vec<i64>)> = vs.variables().into_iter().map(|(k, t)| (k, t.size())).collect();
+        v.sort();
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn deepracer_spec(stereo: bool, front: bool, lidar: bool) -> ObsSpec {
+        let mut parts = Vec::new();
+        if lidar {
+            parts.push(("LIDAR", ObsDtype::F32, vec![64], 0.15, 12.0));
+        }
+        if stereo {
+            parts.push(("STEREO_CAMERAS", ObsDtype::U8, vec![2, 120, 160], 0.0, 255.0));
+        }
+        if front {
+            parts.push(("FRONT_FACING_CAMERA", ObsDtype::U8, vec![3, 120, 160], 0.0, 255.0));
+        }
+        ObsSpec::new(&parts)
+    }
+
+    #[test]
+    fn paper_network_layout_and_shapes() {
+        let vs = nn::VarStore::new(tch::Device::Cpu);
+        let spec = deepracer_spec(true, false, true);
+        let pol = Policy::new(
+            &vs.root(),
+            &spec,
+            &ActionSpec::Discrete { n: 5 },
+            &PolicyConfig::default(),
+        )
+        .unwrap();
+        assert_eq!(pol.latent_dim(), 128);
+        let layout = Policy::layout(&vs);
+        let get = |k: &str| layout.iter().find(|(n, _)| n == k).map(|(_, s)| s.clone());
+        assert_eq!(get("encoder.stereo.proj.weight"), Some(vec![96, 11264]));
+        assert_eq!(get("encoder.lidar.proj.weight"), Some(vec![32, 448]));
+        assert_eq!(get("encoder.stereo.fuse.weight"), Some(vec![64, 64, 3, 3]));
+        assert_eq!(get("encoder.stereo.left.conv1.weight"), Some(vec![16, 1, 8, 8]));
+        assert_eq!(get("actor.hidden.0.weight"), Some(vec![128, 128]));
+        assert_eq!(get("actor.out.weight"), Some(vec![5, 128]));
+        assert_eq!(get("critic.out.weight"), Some(vec![1, 128]));
+        let names: Vec<&str> = layout.iter().map(|(n, _)| n.as_str()).collect();
+        let expected = [
+            "actor.hidden.0.bias",
+            "actor.hidden.0.weight",
+            "actor.out.bias",
+            "actor.out.weight",
+            "critic.hidden.0.bias",
+            "critic.hidden.0.weight",
+            "critic.out.bias",
+            "critic.out.weight",
+            "encoder.lidar.conv1.bias",
+            "encoder.lidar.conv1.weight",
+            "encoder.lidar.conv2.bias",
+            "encoder.lidar.conv2.weight",
+            "encoder.lidar.proj.bias",
+            "encoder.lidar.proj.weight",
+            "encoder.stereo.fuse.bias",
+            "encoder.stereo.fuse.weight",
+            "encoder.stereo.left.conv1.bias",
+            "encoder.stereo.left.conv1.weight",
+            "encoder.stereo.left.conv2.bias",
+            "encoder.stereo.left.conv2.weight",
+            "encoder.stereo.proj.bias",
+            "encoder.stereo.proj.weight",
+            "encoder.stereo.right.conv1.bias",
+            "encoder.stereo.right.conv1.weight",
+            "encoder.stereo.right.conv2.bias",
+            "encoder.stereo.right.conv2.weight",
+        ];
+        assert_eq!(names, expected, "checkpoint key layout changed");
+        let obs = ObsTensors {
+            f32: Tensor::ones([3, 64], (Kind::Float, tch::Device::Cpu)),
+            u8: Tensor::full([3, 2 * 120 * 160], 255, (Kind::Uint8, tch::Device::Cpu)),
+        };
+        let out = pol.forward(&obs);
+        assert_eq!(out.dist.size(), vec![3, 5]);
+        assert_eq!(out.value.size(), vec![3]);
+        // Actor output gain 0.01 keeps the initial policy near uniform.
+        let p = out.dist.softmax(-1, Kind::Float);
+        assert!((p.max().double_value(&[]) - 0.2).abs() < 0.05);
+        // Biases start at 0.
+        assert_eq!(
+            vs.variables()["actor.out.bias"]
+                .abs()
+                .sum(Kind::Float)
+                .double_value(&[]),
+            0.0
+        );
+    }
+
+    #[test]
+    fn sensor_subsets_and_mlp() {
+        for (s, f, l, latent) in [
+            (true, false, false, 96),
+            (false, false, true, 32),
+            (false, true, true, 128),
+        ] {
+            let vs = nn::VarStore::new(tch::Device::Cpu);
+            let spec = deepracer_spec(s, f, l);
+            let pol = Policy::new(
+                &vs.root(),
+                &spec,
+                &ActionSpec::Discrete { n: 3 },
+                &PolicyConfig::default(),
+            )
+            .unwrap();
+            assert_eq!(pol.latent_dim(), latent);
+            let obs = ObsTensors {
+                f32: Tensor::zeros([2, spec.f32_len as i64], (Kind::Float, tch::Device::Cpu)),
+                u8: Tensor::zeros([2, spec.u8_len as i64], (Kind::Uint8, tch::Device::Cpu)),
+            };
+            assert_eq!(pol.forward(&obs).dist.size(), vec![2, 3]);
+        }
+        let vs = nn::VarStore::new(tch::Device::Cpu);
+        let spec = ObsSpec::new(&[("state", ObsDtype::F32, vec![4], -1.0, 1.0)]);
+        let act = ActionSpec::Continuous {
+            low: vec![-1.0; 2],
+            high: vec![1.0; 2],
+        };
+        let pol = Policy::new(&vs.root(), &spec, &act, &PolicyConfig::default()).unwrap();
+        assert_eq!(pol.latent_dim(), 64);
+        let ls = Vec::<f32>::try_from(pol.log_std().unwrap()).unwrap();
+        assert_eq!(ls, vec![-0.5, -0.5]);
+        let bad = ObsSpec::new(&[("PIXELS", ObsDtype::U8, vec![3, 8, 8], 0.0, 255.0)]);
+        assert!(matches!(
+            Policy::new(&(vs.root() / "x"), &bad, &act, &PolicyConfig::default()),
+            Err(RlError::UnsupportedObservation(_))
+        ));
+    }
+
+    #[test]
+    fn gaussian_log_prob_and_entropy() {
+        let vs = nn::VarStore::new(tch::Device::Cpu);
+        let spec = ObsSpec::new(&[("state", ObsDtype::F32, vec![1], -1.0, 1.0)]);
+        let act = ActionSpec::Continuous {
+            low: vec![-1.0],
+            high: vec![1.0],
+        };
+        let pol = Policy::new(&vs.root(), &spec, &act, &PolicyConfig::default()).unwrap();
+        let mean = Tensor::from_slice(&[0.0f32]).view([1, 1]);
+        let a = Tensor::from_slice(&[1.0f32]).view([1, 1]);
+        let (lp, ent) = pol.log_prob_entropy(&mean, &a);
+        let s = (-0.5f64).exp();
+        let want = -0.5 * (1.0 / s).powi(2) - (-0.5) - 0.5 * (2.0 * std::f64::consts::PI).ln();
+        assert!((lp.double_value(&[0]) - want).abs() < 1e-5);
+        let want_ent = 0.5 + 0.5 * (2.0 * std::f64::consts::PI).ln() - 0.5;
+        assert!((ent.double_value(&[0]) - want_ent).abs() < 1e-5);
+    }
+}

@@ -1,0 +1,808 @@
+//! PPO (paper Algorithm 1, Table 3), in CleanRL's order: anneal the learning rate, collect a
+//! fixed-length rollout from N envs, bootstrap truncations and compute GAE, then `epochs` of
+//! shuffled minibatches (ratio, clipped surrogate, clipped value loss, entropy, one loss,
+//! global grad-norm clip, Adam step), and log.
+
+use std::collections::VecDeque;
+use std::time::Instant;
+
+use racer_sim::vector::{ActionSpec, Actions, EpisodeSummary, ObsBatch, ObsSpec, VectorEnv};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_pcg::Pcg64;
+use serde::{Deserialize, Serialize};
+use tch::{nn, Kind, Tensor};
+
+use crate::adam::Adam;
+use crate::gae::compute_gae;
+use crate::policy::{ActionKind, ObsTensors, Policy, PolicyConfig};
+use crate::rollout::{RolloutBatch, RolloutBuffer};
+use crate::{DeviceChoice, RlError};
+
+/// PPO hyperparameters. Defaults are the paper's Table 3.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PpoConfig {
+    /// Env steps per iteration, all envs together (2048); must be a multiple of the env count.
+    pub rollout_steps: usize,
+    /// Discount γ (0.99).
+    pub gamma: f32,
+    /// GAE λ (0.95).
+    pub gae_lambda: f32,
+    /// Passes over each rollout (4).
+    pub epochs: usize,
+    /// Minibatch size (256).
+    pub minibatch_size: usize,
+    /// Clip range ε of the surrogate (0.2).
+    pub clip_range: f64,
+    /// Clip the value loss too, with the same ε (true).
+    pub clip_value_loss: bool,
+    /// Value-loss coefficient c_v (0.5).
+    pub vf_coef: f64,
+    /// Entropy coefficient c_e (0.01).
+    pub ent_coef: f64,
+    /// Global gradient-norm clip (0.5).
+    pub max_grad_norm: f64,
+    /// Adam learning rate (3e-4).
+    pub learning_rate: f64,
+    /// Adam ε (1e-5, CleanRL's; tch's default is 1e-8).
+    pub adam_eps: f64,
+    /// Anneal the learning rate linearly to 0 over `total_iterations` (false: the paper keeps
+    /// it constant).
+    pub anneal_lr: bool,
+    /// Iterations in the run, used by `anneal_lr` (200, the paper's first experiment).
+    pub total_iterations: u64,
+    /// Stop an iteration's epochs early when the last minibatch's approx KL exceeds this
+    /// (CleanRL's check, after each epoch). Default `Some(0.05)`, the paper's value; `None`
+    /// disables it (CleanRL's and SB3's default).
+    pub target_kl: Option<f64>,
+    /// Normalise advantages per minibatch (true).
+    pub normalize_advantage: bool,
+    /// Episodes in the window behind `rollout/ep_rew_mean` etc. (100, as SB3).
+    pub stats_window: usize,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            rollout_steps: 2048,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            epochs: 4,
+            minibatch_size: 256,
+            clip_range: 0.2,
+            clip_value_loss: true,
+            vf_coef: 0.5,
+            ent_coef: 0.01,
+            max_grad_norm: 0.5,
+            learning_rate: 3e-4,
+            adam_eps: 1e-5,
+            anneal_lr: false,
+            total_iterations: 200,
+            target_kl: Some(0.05),
+            normalize_advantage: true,
+            stats_window: 100,
+        }
+    }
+}
+
+/// Everything that defines a training run.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainerConfig {
+    pub ppo: PpoConfig,
+    pub policy: PolicyConfig,
+    /// Seeds libtorch's init, the sampling/shuffling RNG and the env resets.
+    pub seed: u64,
+    /// `auto`, `cpu` or `cuda`.
+    pub device: DeviceChoice,
+}
+
+impl PpoConfig {
+    /// Checks ranges and that the rollout splits evenly over `num_envs`.
+    pub fn validate(&self, num_envs: usize) -> Result<(), RlError> {
+        let bad = |m: &str| Err(RlError::Config(m.to_string()));
+        if num_envs == 0 {
+            return bad("need at least one env");
+        }
+        if self.rollout_steps == 0 || self.rollout_steps % num_envs != 0 {
+            return Err(RlError::Config(format!(
+                "rollout_steps {} must be a positive multiple of the env count {num_envs}",
+                self.rollout_steps
+            )));
+        }
+        if self.minibatch_size == 0 || self.epochs == 0 {
+            return bad("minibatch_size and epochs must be positive");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
+            return bad("gamma and gae_lambda must lie in [0, 1]");
+        }
+        let positive = |x: f64| x > 0.0 && x.is_finite();
+        if !positive(self.clip_range) || !positive(self.learning_rate) || !positive(self.max_grad_norm) {
+            return bad("clip_range, learning_rate and max_grad_norm must be positive");
+        }
+        Ok(())
+    }
+}
+
+/// The clipped surrogate: `mean(max(−A·r, −A·clamp(r, 1−ε, 1+ε)))`.
+pub fn clipped_surrogate_loss(ratio: &Tensor, advantages: &Tensor, clip: f64) -> Tensor {
+    let pg_loss1 = -advantages * ratio;
+    let pg_loss2 = -advantages * ratio.clamp(1.0 - clip, 1.0 + clip);
+    pg_loss1.max_other(&pg_loss2).mean(Kind::Float)
+}
+
+/// The value loss: `½·mean(max((v − R)², (v_old + clamp(v − v_old, ±ε) − R)²))` when
+/// `clip` is `Some(ε)`, else `½·mean((v − R)²)`.
+pub fn value_loss(new_values: &Tensor, old_values: &Tensor, returns: &Tensor, clip: Option<f64>) -> Tensor {
+    let v_loss_unclipped = (new_values - returns).square();
+    match clip {
+        Some(c) => {
+            let v_clipped = old_values + (new_values - old_values).clamp(-c, c);
+            let v_loss_clipped = (v_clipped - returns).square();
+            v_loss_unclipped.max_other(&v_loss_clipped).mean(Kind::Float) * 0.5
+        }
+        None => v_loss_unclipped.mean(Kind::Float) * 0.5,
+    }
+}
+
+/// Schulman's k3 estimator of KL(old‖new): `mean((r − 1) − log r)`, from `logratio = log r`.
+pub fn approx_kl(logratio: &Tensor) -> Tensor {
+    ((logratio.exp() - 1.0) - logratio).mean(Kind::Float)
+}
+
+/// `1 − Var(y − ŷ)/Var(y)`; NaN when Var(y) = 0 (as CleanRL/SB3).
+pub fn explained_variance(y_pred: &[f32], y_true: &[f32]) -> f64 {
+    let n = y_true.len() as f64;
+    if n == 0.0 {
+        return f64::NAN;
+    }
+    let var = |it: &mut dyn Iterator<Item = f64>| {
+        let v: Vec<f64> = it.collect();
+        let m = v.iter().sum::<f64>() / n;
+        v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n
+    };
+    let var_y = var(&mut y_true.iter().map(|&y| y as f64));
+    if var_y == 0.0 {
+        return f64::NAN;
+    }
+    let var_diff = var(&mut y_true.iter().zip(y_pred).map(|(&y, &p)| y as f64 - p as f64));
+    1.0 - var_diff / var_y
+}
+
+/// Diagnostics of one gradient step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct GradStepStats {
+    pub policy_gradient_loss: f64,
+    pub value_loss: f64,
+    /// SB3's sign: −mean(entropy).
+    pub entropy_loss: f64,
+    pub loss: f64,
+    pub approx_kl: f64,
+    pub clip_fraction: f64,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f64,
+}
+
+/// Diagnostics of one iteration, written under SB3/CleanRL names by [`IterationStats::scalars`].
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct IterationStats {
+    /// Iterations completed, this one included.
+    pub iteration: u64,
+    /// Env steps taken so far (all envs).
+    pub global_step: u64,
+    /// Mean return / length over the last `stats_window` episodes (None before the first).
+    pub ep_rew_mean: Option<f64>,
+    pub ep_len_mean: Option<f64>,
+    /// Episodes that ended in this iteration's rollout.
+    pub episodes: usize,
+    /// `race/*` scalars over the same window (means of every `EpisodeSummary` metric, rates of
+    /// `crashed`, `off_track`, `completed`, `progress_max`, `lap_time_best`).
+    pub race: Vec<(String, f64)>,
+    /// Rollout env steps per second (collection only).
+    pub fps: f64,
+    /// Seconds for the rollout and for the update.
+    pub rollout_seconds: f64,
+    pub update_seconds: f64,
+    /// Means over the iteration's gradient steps.
+    pub mean: GradStepStats,
+    pub explained_variance: f64,
+    pub learning_rate: f64,
+    /// Gradient steps taken and epochs run (fewer than `epochs` after a KL early stop).
+    pub n_updates: usize,
+    pub epochs_run: usize,
+    /// Mean σ of the Gaussian head (continuous actions).
+    pub std: Option<f64>,
+    /// Every gradient step, in order.
+    pub steps: Vec<GradStepStats>,
+}
+
+impl IterationStats {
+    /// `(name, value)` pairs with SB3's names (`rollout/ep_rew_mean`, `train/approx_kl`, …).
+    pub fn scalars(&self) -> Vec<(String, f64)> {
+        let mut v: Vec<(String, f64)> = Vec::new();
+        let mut put = |k: &str, x: f64| v.push((k.to_string(), x));
+        put("time/iterations", self.iteration as f64);
+        put("time/total_timesteps", self.global_step as f64);
+        put("time/fps", self.fps);
+        put("time/rollout_seconds", self.rollout_seconds);
+        put("time/update_seconds", self.update_seconds);
+        if let (Some(r), Some(l)) = (self.ep_rew_mean, self.ep_len_mean) {
+            put("rollout/ep_rew_mean", r);
+            put("rollout/ep_len_mean", l);
+        }
+        put("rollout/episodes", self.episodes as f64);
+        put("train/policy_gradient_loss", self.mean.policy_gradient_loss);
+        put("train/value_loss", self.mean.value_loss);
+        put("train/entropy_loss", self.mean.entropy_loss);
+        put("train/loss", self.mean.loss);
+        put("train/approx_kl", self.mean.approx_kl);
+        put("train/clip_fraction", self.mean.clip_fraction);
+        put("train/grad_norm", self.mean.grad_norm);
+        put("train/explained_variance", self.explained_variance);
+        put("train/learning_rate", self.learning_rate);
+        put("train/n_updates", self.n_updates as f64);
+        put("train/epochs", self.epochs_run as f64);
+        if let Some(s) = self.std {
+            put("train/std", s);
+        }
+        v.extend(self.race.iter().cloned());
+        v
+    }
+}
+
+/// Reusable per-step action outputs for N envs (no per-step allocation on the Rust side).
+#[derive(Debug, Default, Clone)]
+pub struct ActBuffers {
+    pub discrete: Vec<i64>,
+    /// `num_envs × dim`, unclipped samples (the env clips).
+    pub continuous: Vec<f32>,
+    pub log_probs: Vec<f32>,
+    pub values: Vec<f32>,
+    logits: Vec<f32>,
+}
+
+impl ActBuffers {
+    /// The actions as the env interface takes them.
+    pub fn actions(&self, kind: ActionKind) -> Actions<'_> {
+        match kind {
+            ActionKind::Discrete(_) => Actions::Discrete(&self.discrete),
+            ActionKind::Continuous(_) => Actions::Continuous(&self.continuous),
+        }
+    }
+}
+
+/// Batched acting: one no-grad forward for all envs, then sampling (or argmax / mean when
+/// `deterministic`) with `rng`, which keeps runs reproducible and resumable.
+pub fn act(
+    policy: &Policy,
+    obs: &ObsBatch,
+    device: tch::Device,
+    deterministic: bool,
+    rng: &mut Pcg64,
+    out: &mut ActBuffers,
+) {
+    let n = obs.num_envs;
+    let (dist, values) = tch::no_grad(|| {
+        let t = ObsTensors::from_batch(obs, device);
+        let o = policy.forward(&t);
+        let dist = match policy.action_kind() {
+            ActionKind::Discrete(_) => o.dist.log_softmax(-1, Kind::Float),
+            ActionKind::Continuous(_) => o.dist,
+        };
+        (
+            dist.to_device(tch::Device::Cpu).contiguous(),
+            o.value.to_device(tch::Device::Cpu).contiguous(),
+        )
+    });
+    out.values.resize(n, 0.0);
+    values.copy_data(&mut out.values, n);
+    out.log_probs.resize(n, 0.0);
+    match policy.action_kind() {
+        ActionKind::Discrete(k) => {
+            let k = k as usize;
+            out.logits.resize(n * k, 0.0);
+            dist.copy_data(&mut out.logits, n * k);
+            out.discrete.resize(n, 0);
+            for i in 0..n {
+                let lp = &out.logits[i * k..(i + 1) * k];
+                let a = if deterministic {
+                    lp.iter()
+                        .enumerate()
+                        .fold(0, |best, (j, &v)| if v > lp[best] { j } else { best })
+                } else {
+                    let u: f32 = rng.gen();
+                    let mut acc = 0.0f32;
+                    let mut a = k - 1;
+                    for (j, &v) in lp.iter().enumerate() {
+                        acc += v.exp();
+                        if u < acc {
+                            a = j;
+                            break;
+                        }
+                    }
+                    a
+                };
+                out.discrete[i] = a as i64;
+                out.log_probs[i] = lp[a];
+            }
+        }
+        ActionKind::Continuous(d) => {
+            let d = d as usize;
+            out.continuous.resize(n * d, 0.0);
+            dist.copy_data(&mut out.continuous, n * d);
+            let log_std = policy
+                .log_std()
+                .map(|t| Vec::<f32>::try_from(t).unwrap_or_default())
+                .unwrap_or_default();
+            let half_log_2pi = 0.5 * (2.0 * std::f32::consts::PI).ln();
+            for i in 0..n {
+                let mut lp = 0.0f32;
+                for j in 0..d {
+                    let z: f32 = if deterministic { 0.0 } else { rng.sample(StandardNormal) };
+                    let ls = log_std.get(j).copied().unwrap_or(0.0);
+                    out.continuous[i * d + j] += ls.exp() * z;
+                    lp += -0.5 * z * z - ls - half_log_2pi;
+                }
+                out.log_probs[i] = lp;
+            }
+        }
+    }
+}
+
+/// A running statistics window over finished episodes.
+#[derive(Debug, Default)]
+struct EpisodeWindow {
+    episodes: VecDeque<EpisodeSummary>,
+}
+
+impl EpisodeWindow {
+    fn push(&mut self, e: EpisodeSummary, cap: usize) {
+        self.episodes.push_back(e);
+        while self.episodes.len() > cap.max(1) {
+            self.episodes.pop_front();
+        }
+    }
+    fn race_scalars(&self) -> Vec<(String, f64)> {
+        let mut names: Vec<&'static str> = Vec::new();
+        for e in &self.episodes {
+            for (k, _) in &e.metrics {
+                if !names.contains(k) {
+                    names.push(k);
+                }
+            }
+        }
+        names.sort();
+        let mut out = Vec::new();
+        for name in names {
+            let vals: Vec<f64> = self
+                .episodes
+                .iter()
+                .filter_map(|e| e.metrics.iter().find(|(k, _)| *k == name).map(|(_, v)| *v))
+                .filter(|v| v.is_finite())
+                .collect();
+            if vals.is_empty() {
+                continue;
+            }
+            let mean = vals.iter().sum::<f64>() / vals.len() as f64;
+            let key = match name {
+                "crashed" => "race/crash_rate".to_string(),
+                "off_track" => "race/off_track_rate".to_string(),
+                "completed" => "race/completion_rate".to_string(),
+                other => format!("race/{other}_mean"),
+            };
+            out.push((key, mean));
+            if name == "progress" {
+                out.push((
+                    "race/progress_max".into(),
+                    vals.iter().cloned().fold(f64::MIN, f64::max),
+                ));
+            }
+            if name == "lap_time" {
+                out.push((
+                    "race/lap_time_best".into(),
+                    vals.iter().cloned().fold(f64::MAX, f64::min),
+                ));
+            }
+        }
+        out
+    }
+}
+
+/// The PPO learner: policy, optimizer, rollout storage and counters.
+pub struct Trainer {
+    pub(crate) config: TrainerConfig,
+    pub(crate) obs_spec: ObsSpec,
+    pub(crate) action_spec: ActionSpec,
+    pub(crate) device: tch::Device,
+    pub(crate) vs: nn::VarStore,
+    pub(crate) policy: Policy,
+    pub(crate) optimizer: Adam,
+    pub(crate) rng: Pcg64,
+    /// Iterations completed.
+    pub(crate) iteration: u64,
+    /// Env steps taken.
+    pub(crate) global_step: u64,
+    buffer: Option<RolloutBuffer>,
+    next_obs: Option<ObsBatch>,
+    act_buf: ActBuffers,
+    window: EpisodeWindow,
+}
+
+impl Trainer {
+    /// A fresh learner for this observation and action space.
+    pub fn new(config: TrainerConfig, obs_spec: &ObsSpec, action_spec: &ActionSpec) -> Result<Self, RlError> {
+        let device = config.device.resolve()?;
+        tch::manual_seed(config.seed as i64);
+        let vs = nn::VarStore::new(device);
+        let policy = Policy::new(&vs.root(), obs_spec, action_spec, &config.policy)?;
+        let optimizer = Adam::new(
+            vs.variables().into_iter().collect(),
+            config.ppo.learning_rate,
+            config.ppo.adam_eps,
+        );
+        Ok(Trainer {
+            rng: Pcg64::seed_from_u64(config.seed),
+            config,
+            obs_spec: obs_spec.clone(),
+            action_spec: action_spec.clone(),
+            device,
+            vs,
+            policy,
+            optimizer,
+            iteration: 0,
+            global_step: 0,
+            buffer: None,
+            next_obs: None,
+            act_buf: ActBuffers::default(),
+            window: EpisodeWindow::default(),
+        })
+    }
+
+    /// The run's configuration.
+    pub fn config(&self) -> &TrainerConfig {
+        &self.config
+    }
+    /// The network.
+    pub fn policy(&self) -> &Policy {
+        &self.policy
+    }
+    /// The network's variables (names are checkpoint keys).
+    pub fn var_store(&self) -> &nn::VarStore {
+        &self.vs
+    }
+    /// The device the network lives on.
+    pub fn device(&self) -> tch::Device {
+        self.device
+    }
+    /// Iterations completed.
+    pub fn iteration(&self) -> u64 {
+        self.iteration
+    }
+    /// Env steps taken so far.
+    pub fn global_step(&self) -> u64 {
+        self.global_step
+    }
+    /// The observation spec the network was built for.
+    pub fn observation_spec(&self) -> &ObsSpec {
+        &self.obs_spec
+    }
+    /// The action spec the network was built for.
+    pub fn action_spec(&self) -> &ActionSpec {
+        &self.action_spec
+    }
+
+    /// Forgets the env's current observation, so the next iteration resets the env.
+    pub fn reset_rollout_state(&mut self) {
+        self.next_obs = None;
+    }
+
+    /// Acts for a batch of observations with the trainer's RNG (see [`act`]).
+    pub fn act(&mut self, obs: &ObsBatch, deterministic: bool, out: &mut ActBuffers) {
+        act(&self.policy, obs, self.device, deterministic, &mut self.rng, out);
+    }
+
+    fn check_env(&self, env: &dyn VectorEnv) -> Result<(), RlError> {
+        if env.observation_spec() != &self.obs_spec {
+            return Err(RlError::UnsupportedObservation(format!(
+                "env observation spec {:?} differs from the network's {:?}",
+                env.observation_spec(),
+                self.obs_spec
+            )));
+        }
+        if env.action_spec() != &self.action_spec {
+            return Err(RlError::UnsupportedAction(format!(
+                "env action spec {:?} differs from the network's {:?}",
+                env.action_spec(),
+                self.action_spec
+            )));
+        }
+        Ok(())
+    }
+
+    /// One PPO iteration on `env`: rollout, GAE, update. The first call (and the first after a
+    /// resume) resets the env with a seed derived from the run seed and iteration.
+    pub fn train_iteration(&mut self, env: &mut dyn VectorEnv) -> Result<IterationStats, RlError> {
+        self.check_env(env)?;
+        let cfg = self.config.ppo.clone();
+        let num_envs = env.num_envs();
+        cfg.validate(num_envs)?;
+        let num_steps = cfg.rollout_steps / num_envs;
+
+        // Anneal the learning rate (CleanRL: frac = 1 − (iteration − 1)/num_iterations).
+        if cfg.anneal_lr {
+            let frac = 1.0 - (self.iteration as f64 / cfg.total_iterations.max(1) as f64);
+            self.optimizer.lr = cfg.learning_rate * frac.max(0.0);
+        } else {
+            self.optimizer.lr = cfg.learning_rate;
+        }
+
+        // 1. Rollout.
+        let t0 = Instant::now();
+        let fits = self
+            .buffer
+            .as_ref()
+            .is_some_and(|b| b.num_envs == num_envs && b.num_steps == num_steps);
+        if !fits {
+            self.buffer = Some(RolloutBuffer::new(
+                num_steps,
+                num_envs,
+                &self.obs_spec,
+                &self.action_spec,
+            ));
+        }
+        let mut next_obs = match self.next_obs.take() {
+            Some(o) if o.num_envs == num_envs => o,
+            _ => env
+                .reset(self.config.seed.wrapping_add(self.iteration.wrapping_mul(1_000_003)))
+                .clone(),
+        };
+        let mut buffer = self
+            .buffer
+            .take()
+            .unwrap_or_else(|| RolloutBuffer::new(num_steps, num_envs, &self.obs_spec, &self.action_spec));
+        let mut act_buf = std::mem::take(&mut self.act_buf);
+        let mut episodes = 0;
+        let kind = self.policy.action_kind();
+        let mut trunc_rows: Vec<usize> = Vec::new();
+        for t in 0..num_steps {
+            buffer.store_obs(t, &next_obs);
+            act(&self.policy, &next_obs, self.device, false, &mut self.rng, &mut act_buf);
+            buffer.store_policy(
+                t,
+                &act_buf.discrete,
+                &act_buf.continuous,
+                &act_buf.log_probs,
+                &act_buf.values,
+            );
+            let step = env.step(act_buf.actions(kind))?;
+            let k = t * num_envs;
+            trunc_rows.clear();
+            for i in 0..num_envs {
+                buffer.rewards[k + i] = step.rewards[i];
+                buffer.dones[k + i] = step.terminated[i] || step.truncated[i];
+                if step.truncated[i] && !step.terminated[i] {
+                    trunc_rows.push(i);
+                }
+            }
+            // Truncation bootstrap (SB3): r += γ·V(final_obs); the step stays done for GAE.
+            if !trunc_rows.is_empty() {
+                let mut fin = ObsBatch::zeros(&self.obs_spec, trunc_rows.len());
+                for (j, &i) in trunc_rows.iter().enumerate() {
+                    fin.copy_row_from(j, &step.final_obs, i);
+                }
+                let v = tch::no_grad(|| self.policy.value(&ObsTensors::from_batch(&fin, self.device)));
+                let v = Vec::<f32>::try_from(v.to_device(tch::Device::Cpu))?;
+                for (j, &i) in trunc_rows.iter().enumerate() {
+                    buffer.rewards[k + i] += cfg.gamma * v[j];
+                }
+            }
+            for e in &step.finished {
+                episodes += 1;
+                self.window.push(e.clone(), cfg.stats_window);
+            }
+            next_obs.f32_data.copy_from_slice(&step.obs.f32_data);
+            next_obs.u8_data.copy_from_slice(&step.obs.u8_data);
+        }
+        self.global_step += (num_steps * num_envs) as u64;
+        // Tail bootstrap V(s_T).
+        let last_values = tch::no_grad(|| self.policy.value(&ObsTensors::from_batch(&next_obs, self.device)));
+        let last_values = Vec::<f32>::try_from(last_values.to_device(tch::Device::Cpu))?;
+        let rollout_seconds = t0.elapsed().as_secs_f64();
+
+        // 2. GAE.
+        let (advantages, returns) = compute_gae(
+            &buffer.rewards,
+            &buffer.values,
+            &buffer.dones,
+            &last_values,
+            cfg.gamma,
+            cfg.gae_lambda,
+        );
+        let explained_variance = explained_variance(&buffer.values, &returns);
+        let batch = buffer.to_batch(&advantages, &returns, self.device);
+        self.buffer = Some(buffer);
+        self.next_obs = Some(next_obs);
+        self.act_buf = act_buf;
+
+        // 3. Update.
+        let t1 = Instant::now();
+        let (steps, epochs_run) = self.update(&batch)?;
+        let update_seconds = t1.elapsed().as_secs_f64();
+        self.iteration += 1;
+
+        let mut mean = GradStepStats::default();
+        if !steps.is_empty() {
+            let n = steps.len() as f64;
+            for s in &steps {
+                mean.policy_gradient_loss += s.policy_gradient_loss / n;
+                mean.value_loss += s.value_loss / n;
+                mean.entropy_loss += s.entropy_loss / n;
+                mean.loss += s.loss / n;
+                mean.approx_kl += s.approx_kl / n;
+                mean.clip_fraction += s.clip_fraction / n;
+                mean.grad_norm += s.grad_norm / n;
+            }
+        }
+        let w = &self.window.episodes;
+        let (ep_rew_mean, ep_len_mean) = if w.is_empty() {
+            (None, None)
+        } else {
+            let n = w.len() as f64;
+            (
+                Some(w.iter().map(|e| e.episode_return).sum::<f64>() / n),
+                Some(w.iter().map(|e| e.length as f64).sum::<f64>() / n),
+            )
+        };
+        let std = self
+            .policy
+            .log_std()
+            .map(|t| tch::no_grad(|| t.exp().mean(Kind::Float).double_value(&[])));
+        Ok(IterationStats {
+            iteration: self.iteration,
+            global_step: self.global_step,
+            ep_rew_mean,
+            ep_len_mean,
+            episodes,
+            race: self.window.race_scalars(),
+            fps: (num_steps * num_envs) as f64 / rollout_seconds.max(1e-9),
+            rollout_seconds,
+            update_seconds,
+            mean,
+            explained_variance,
+            learning_rate: self.optimizer.lr,
+            n_updates: steps.len(),
+            epochs_run,
+            std,
+            steps,
+        })
+    }
+
+    /// `epochs` passes of shuffled minibatches over the rollout (paper Algorithm 1, CleanRL's
+    /// update loop). Returns every gradient step's stats and the epochs run.
+    fn update(&mut self, b: &RolloutBatch) -> Result<(Vec<GradStepStats>, usize), RlError> {
+        let cfg = &self.config.ppo;
+        let batch_size = b.log_probs.size()[0] as usize;
+        let mut b_inds: Vec<i64> = (0..batch_size as i64).collect();
+        let mut steps = Vec::new();
+        let mut epochs_run = 0;
+        for _epoch in 0..cfg.epochs {
+            epochs_run += 1;
+            b_inds.shuffle(&mut self.rng);
+            let mut last_kl = 0.0;
+            for mb in b_inds.chunks(cfg.minibatch_size) {
+                let mb_inds = Tensor::from_slice(mb).to_device(self.device);
+                let mb_obs = b.obs.select(&mb_inds);
+                let mb_actions = b.actions.index_select(0, &mb_inds);
+                let (newlogprob, entropy, newvalue) = self.policy.evaluate_actions(&mb_obs, &mb_actions);
+                let logratio = newlogprob - b.log_probs.index_select(0, &mb_inds);
+                let ratio = logratio.exp();
+                let (kl, clipfrac) = tch::no_grad(|| {
+                    let kl = approx_kl(&logratio).double_value(&[]);
+                    let cf = (&ratio - 1.0)
+                        .abs()
+                        .gt(cfg.clip_range)
+                        .to_kind(Kind::Float)
+                        .mean(Kind::Float)
+                        .double_value(&[]);
+                    (kl, cf)
+                });
+                let mut mb_advantages = b.advantages.index_select(0, &mb_inds);
+                if cfg.normalize_advantage && mb.len() > 1 {
+                    mb_advantages =
+                        (&mb_advantages - mb_advantages.mean(Kind::Float)) / (mb_advantages.std(true) + 1e-8);
+                }
+                // Policy loss.
+                let pg_loss = clipped_surrogate_loss(&ratio, &mb_advantages, cfg.clip_range);
+                // Value loss.
+                let v_clip = cfg.clip_value_loss.then_some(cfg.clip_range);
+                let v_loss = value_loss(
+                    &newvalue,
+                    &b.values.index_select(0, &mb_inds),
+                    &b.returns.index_select(0, &mb_inds),
+                    v_clip,
+                );
+                let entropy_loss = entropy.mean(Kind::Float);
+                let loss = &pg_loss - &entropy_loss * cfg.ent_coef + &v_loss * cfg.vf_coef;
+
+                self.optimizer.zero_grad();
+                loss.backward();
+                let grad_norm = self.optimizer.clip_grad_norm(cfg.max_grad_norm);
+                self.optimizer.step();
+
+                last_kl = kl;
+                steps.push(GradStepStats {
+                    policy_gradient_loss: pg_loss.double_value(&[]),
+                    value_loss: v_loss.double_value(&[]),
+                    entropy_loss: -entropy_loss.double_value(&[]),
+                    loss: loss.double_value(&[]),
+                    approx_kl: kl,
+                    clip_fraction: clipfrac,
+                    grad_norm,
+                });
+            }
+            if let Some(target) = cfg.target_kl {
+                if last_kl > target {
+                    break;
+                }
+            }
+        }
+        Ok((steps, epochs_run))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(v: &[f32]) -> Tensor {
+        Tensor::from_slice(v)
+    }
+
+    #[test]
+    fn surrogate_at_the_clip_edges() {
+        let clip = 0.2;
+        // A > 0: the ratio's gain is capped at 1 + ε; below 1 − ε it is not clipped (pessimism).
+        let l = |r: f32, a: f32| clipped_surrogate_loss(&t(&[r]), &t(&[a]), clip).double_value(&[]);
+        assert!((l(1.5, 1.0) - -1.2).abs() < 1e-6);
+        assert!((l(1.2, 1.0) - -1.2).abs() < 1e-6);
+        assert!((l(1.1, 1.0) - -1.1).abs() < 1e-6);
+        assert!((l(0.5, 1.0) - -0.5).abs() < 1e-6);
+        // A < 0: capped at 1 − ε from below, unclipped above.
+        assert!((l(0.5, -1.0) - 0.8).abs() < 1e-6);
+        assert!((l(1.5, -1.0) - 1.5).abs() < 1e-6);
+        // Gradient is zero beyond the clip in the helped direction.
+        let r = t(&[1.5]).set_requires_grad(true);
+        clipped_surrogate_loss(&r, &t(&[1.0]), clip).backward();
+        assert_eq!(r.grad().double_value(&[0]), 0.0);
+        let r = t(&[1.1]).set_requires_grad(true);
+        clipped_surrogate_loss(&r, &t(&[1.0]), clip).backward();
+        assert!((r.grad().double_value(&[0]) - -1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn value_loss_clipping() {
+        // old 0, new 1, return 1: unclipped error 0, clipped (0.2 − 1)² = 0.64 → ½·0.64.
+        let v = value_loss(&t(&[1.0]), &t(&[0.0]), &t(&[1.0]), Some(0.2)).double_value(&[]);
+        assert!((v - 0.32).abs() < 1e-6);
+        // Inside the clip range both agree: ½·(0.1 − 1)².
+        let v = value_loss(&t(&[0.1]), &t(&[0.0]), &t(&[1.0]), Some(0.2)).double_value(&[]);
+        assert!((v - 0.405).abs() < 1e-6);
+        let v = value_loss(&t(&[1.0]), &t(&[0.0]), &t(&[1.0]), None).double_value(&[]);
+        assert_eq!(v, 0.0);
+    }
+
+    #[test]
+    fn kl_and_explained_variance() {
+        // r = 2: (2 − 1) − ln 2 = 0.3068528; r = 1: 0.
+        let kl = approx_kl(&t(&[2f32.ln(), 0.0])).double_value(&[]);
+        assert!((kl - 0.3068528 / 2.0).abs() < 1e-6);
+        assert!((explained_variance(&[1.0, 2.0, 3.0], &[1.0, 2.0, 3.0]) - 1.0).abs() < 1e-12);
+        // ŷ = 0: Var(y − 0)/Var(y) = 1 → 0.
+        assert!(explained_variance(&[0.0, 0.0], &[1.0, 3.0]).abs() < 1e-12);
+        // y = (1, 3), ŷ = (2, 2): diff (−1, 1), var 1; var y 1 → 0. ŷ = (1.5, 2.5): var diff 0.25 → 0.75.
+        assert!((explained_variance(&[1.5, 2.5], &[1.0, 3.0]) - 0.75).abs() < 1e-12);
+        assert!(explained_variance(&[1.0, 2.0], &[2.0, 2.0]).is_nan());
+    }
+}
