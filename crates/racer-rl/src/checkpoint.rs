@@ -103,8 +103,30 @@ pub fn latest_in(dir: &Path) -> Result<Option<PathBuf>, RlError> {
     Ok(best.map(|(_, p)| p))
 }
 
+/// True when two specs have the same parts (names, dtypes, shapes, offsets) in the same
+/// order; value bounds are not compared (they do not change the network).
+pub fn same_obs_layout(a: &ObsSpec, b: &ObsSpec) -> bool {
+    a.f32_len == b.f32_len
+        && a.u8_len == b.u8_len
+        && a.parts.len() == b.parts.len()
+        && a.parts
+            .iter()
+            .zip(&b.parts)
+            .all(|(p, q)| p.name == q.name && p.dtype == q.dtype && p.shape == q.shape && p.offset == q.offset)
+}
+
+/// JSON has no infinity: store unbounded parts with gymnasium's ±f32::MAX.
+fn json_safe(spec: &ObsSpec) -> ObsSpec {
+    let mut s = spec.clone();
+    for p in &mut s.parts {
+        p.low = p.low.clamp(f32::MIN, f32::MAX);
+        p.high = p.high.clamp(f32::MIN, f32::MAX);
+    }
+    s
+}
+
 fn diff_obs(a: &ObsSpec, b: &ObsSpec) -> Option<String> {
-    if a == b {
+    if same_obs_layout(a, b) {
         return None;
     }
     for p in &a.parts {
@@ -181,7 +203,7 @@ impl Trainer {
         let meta = CheckpointMeta {
             format: CHECKPOINT_FORMAT,
             config: self.config.clone(),
-            observation_spec: self.obs_spec.clone(),
+            observation_spec: json_safe(&self.obs_spec),
             action_spec: self.action_spec.clone(),
             model_metadata,
             iteration: self.iteration,

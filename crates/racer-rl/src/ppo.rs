@@ -504,7 +504,7 @@ impl Trainer {
     }
 
     fn check_env(&self, env: &dyn VectorEnv) -> Result<(), RlError> {
-        if env.observation_spec() != &self.obs_spec {
+        if !crate::checkpoint::same_obs_layout(env.observation_spec(), &self.obs_spec) {
             return Err(RlError::UnsupportedObservation(format!(
                 "env observation spec {:?} differs from the network's {:?}",
                 env.observation_spec(),

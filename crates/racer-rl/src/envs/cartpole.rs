@@ -66,7 +66,7 @@ pub struct CartPole {
 impl CartPole {
     /// `num_envs` envs; call [`VectorEnv::reset`] before stepping.
     pub fn new(num_envs: usize) -> Self {
-        let obs_spec = ObsSpec::new(&[("state", ObsDtype::F32, vec![4], f32::NEG_INFINITY, f32::INFINITY)]);
+        let obs_spec = ObsSpec::new(&[("state", ObsDtype::F32, vec![4], f32::MIN, f32::MAX)]);
         CartPole {
             action_spec: ActionSpec::Discrete { n: 2 },
             states: vec![[0.0; 4]; num_envs],

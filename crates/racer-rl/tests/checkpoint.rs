@@ -1,0 +1,130 @@
+//! Checkpoint round trips: save → load gives identical outputs, resume continues exactly,
+//! warm-start resets counters, and a layout that does not fit is a typed error.
+
+use racer_rl::checkpoint::{latest_in, read_meta};
+use racer_rl::envs::CartPole;
+use racer_rl::policy::{ObsTensors, PolicyConfig};
+use racer_rl::{DeviceChoice, LoadMode, PpoConfig, RlError, Trainer, TrainerConfig};
+use racer_sim::vector::{ActionSpec, ObsBatch, ObsDtype, ObsSpec, VectorEnv};
+
+fn small_config(seed: u64) -> TrainerConfig {
+    TrainerConfig {
+        ppo: PpoConfig {
+            rollout_steps: 64,
+            minibatch_size: 32,
+            epochs: 2,
+            ..PpoConfig::default()
+        },
+        policy: PolicyConfig {
+            mlp_hidden: vec![16],
+            head_hidden: vec![16],
+            ..PolicyConfig::default()
+        },
+        seed,
+        device: DeviceChoice::Cpu,
+    }
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("racer-ckpt-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn outputs(t: &Trainer, obs: &ObsBatch) -> (Vec<f32>, Vec<f32>) {
+    tch::no_grad(|| {
+        let o = t.policy().forward(&ObsTensors::from_batch(obs, t.device()));
+        (
+            Vec::<f32>::try_from(o.dist.flatten(0, -1)).unwrap(),
+            Vec::<f32>::try_from(o.value).unwrap(),
+        )
+    })
+}
+
+#[test]
+fn save_load_resume_and_warm_start() {
+    let mut env = CartPole::new(4);
+    let mut a = Trainer::new(small_config(5), env.observation_spec(), env.action_spec()).unwrap();
+    for _ in 0..2 {
+        a.train_iteration(&mut env).unwrap();
+    }
+    let dir = tmp("roundtrip");
+    let meta_in =
+        serde_json::json!({"action_space": [{"steering_angle": 0, "speed": 1}], "sensor": ["STEREO_CAMERAS"]});
+    let json = a.save_checkpoint(&dir, "iter_000002", Some(meta_in.clone())).unwrap();
+    assert_eq!(latest_in(&dir).unwrap().as_deref(), Some(json.as_path()));
+    let meta = read_meta(&json).unwrap();
+    assert_eq!(meta.iteration, 2);
+    assert_eq!(meta.global_step, 128);
+    assert_eq!(meta.model_metadata, Some(meta_in));
+
+    // Resume: identical outputs, counters, and an identical next iteration.
+    let mut b = Trainer::resume(&json).unwrap();
+    assert_eq!(b.iteration(), 2);
+    assert_eq!(b.global_step(), 128);
+    let probe = env.reset(99).clone();
+    assert_eq!(outputs(&a, &probe), outputs(&b, &probe));
+    a.reset_rollout_state();
+    let sa = a.train_iteration(&mut CartPole::new(4)).unwrap();
+    let sb = b.train_iteration(&mut CartPole::new(4)).unwrap();
+    assert_eq!(
+        sa.mean, sb.mean,
+        "resume must continue exactly (Adam moments + RNG restored)"
+    );
+    assert_eq!(outputs(&a, &probe), outputs(&b, &probe));
+
+    // Warm start: same weights, counters reset.
+    let mut c = Trainer::new(small_config(77), env.observation_spec(), env.action_spec()).unwrap();
+    assert_ne!(outputs(&c, &probe), outputs(&b, &probe));
+    c.load(&json, LoadMode::WeightsOnly).unwrap();
+    assert_eq!(c.iteration(), 0);
+    assert_eq!(c.global_step(), 0);
+    let a_json = read_meta(&json).unwrap();
+    let d = Trainer::resume(&json).unwrap();
+    assert_eq!(outputs(&c, &probe), outputs(&d, &probe));
+    assert_eq!(a_json.layout.len(), 10);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn mismatched_checkpoint_is_a_typed_error() {
+    let env = CartPole::new(2);
+    let a = Trainer::new(small_config(1), env.observation_spec(), env.action_spec()).unwrap();
+    let dir = tmp("mismatch");
+    let json = a.save_checkpoint(&dir, "ckpt", None).unwrap();
+
+    // Different hidden width: the network layout does not fit.
+    let mut cfg = small_config(1);
+    cfg.policy.head_hidden = vec![32];
+    let mut wide = Trainer::new(cfg, env.observation_spec(), env.action_spec()).unwrap();
+    match wide.load(&json, LoadMode::WeightsOnly) {
+        Err(RlError::CheckpointMismatch { what, .. }) => assert!(what.contains("actor.hidden.0"), "{what}"),
+        other => panic!("expected a mismatch, got {other:?}"),
+    }
+
+    // Different observation layout: named in the error.
+    let spec = ObsSpec::new(&[("state", ObsDtype::F32, vec![6], -1.0, 1.0)]);
+    let mut other = Trainer::new(small_config(1), &spec, &ActionSpec::Discrete { n: 2 }).unwrap();
+    match other.load(&json, LoadMode::WeightsOnly) {
+        Err(e @ RlError::CheckpointMismatch { .. }) => {
+            let msg = e.to_string();
+            assert!(
+                msg.contains("state") && msg.contains("[4]") && msg.contains("[6]"),
+                "{msg}"
+            );
+        }
+        other => panic!("expected a mismatch, got {other:?}"),
+    }
+
+    // A corrupt JSON is an error, not a panic.
+    std::fs::write(dir.join("bad.json"), "{not json").unwrap();
+    assert!(matches!(
+        Trainer::resume(&dir.join("bad.json")),
+        Err(RlError::Json { .. })
+    ));
+    assert!(matches!(
+        Trainer::resume(&dir.join("missing.json")),
+        Err(RlError::Io { .. })
+    ));
+    let _ = std::fs::remove_dir_all(dir);
+}
