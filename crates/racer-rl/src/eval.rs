@@ -90,3 +90,25 @@ pub fn evaluate(
         returns: finished.iter().map(|e| e.episode_return).collect(),
     })
 }
+
+impl EvalStats {
+    /// `eval/*` scalars for the metrics log (SB3's `eval/mean_reward`, `eval/mean_ep_length`,
+    /// plus the paper's progress and completion figures when the env reports progress).
+    pub fn scalars(&self) -> Vec<(String, f64)> {
+        let mut v = vec![
+            ("eval/mean_reward".to_string(), self.mean_return),
+            ("eval/mean_ep_length".to_string(), self.mean_length),
+            ("eval/episodes".to_string(), self.episodes as f64),
+        ];
+        for (k, m) in &self.metric_means {
+            v.push((format!("eval/{k}_mean"), *m));
+        }
+        if let Some(p) = self.max_progress {
+            v.push(("eval/progress_max".into(), p));
+        }
+        if let Some(c) = self.completion_rate {
+            v.push(("eval/completion_rate".into(), c));
+        }
+        v
+    }
+}

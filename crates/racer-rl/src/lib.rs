@@ -26,6 +26,7 @@ pub mod metrics;
 pub mod policy;
 pub mod ppo;
 pub mod rollout;
+pub mod run;
 pub mod tensorboard;
 
 pub use checkpoint::{CheckpointMeta, LoadMode};
@@ -35,3 +36,4 @@ pub use eval::{evaluate, EvalStats};
 pub use metrics::MetricsLogger;
 pub use policy::{Policy, PolicyConfig};
 pub use ppo::{IterationStats, PpoConfig, Trainer, TrainerConfig};
+pub use run::{run, RunOptions};

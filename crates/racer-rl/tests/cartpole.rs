@@ -38,7 +38,12 @@ fn cartpole_config(seed: u64) -> TrainerConfig {
 fn ppo_solves_cartpole_v1_within_100k_steps() {
     tch::set_num_threads(1);
     let mut env = CartPole::new(8);
-    let cfg = cartpole_config(1);
+    // RACER_CARTPOLE_SEED checks other seeds by hand; the suite uses seed 1.
+    let seed = std::env::var("RACER_CARTPOLE_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    let cfg = cartpole_config(seed);
     let mut trainer = Trainer::new(cfg.clone(), env.observation_spec(), env.action_spec()).unwrap();
     let start = std::time::Instant::now();
     let mut solved_at = None;
