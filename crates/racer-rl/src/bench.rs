@@ -7,7 +7,7 @@ use racer_sim::vector::{ActionSpec, ObsDtype, ObsSpec};
 use tch::{nn, Kind, Tensor};
 
 use crate::adam::Adam;
-use crate::policy::{ObsTensors, Policy, PolicyConfig};
+use crate::policy::{ObsTensors, Policy, PolicyConfig, Precision};
 use crate::ppo::{clipped_surrogate_loss, value_loss};
 use crate::RlError;
 
@@ -65,9 +65,11 @@ fn time_ms(reps: usize, mut f: impl FnMut()) -> f64 {
 }
 
 /// Times the paper's network at `h × w` on `device`: forward at batch 1 and `batch_n`, and one
-/// PPO minibatch step (forward, losses, backward, grad clip, Adam) at `minibatch`.
+/// PPO minibatch step (forward, losses, backward, grad clip, Adam) at `minibatch`, in fp32 or
+/// bf16 mixed precision.
 pub fn bench_learner(
     device: tch::Device,
+    precision: Precision,
     h: usize,
     w: usize,
     batch_n: usize,
@@ -80,7 +82,10 @@ pub fn bench_learner(
         &vs.root(),
         &spec,
         &ActionSpec::Discrete { n: 5 },
-        &PolicyConfig::default(),
+        &PolicyConfig {
+            precision,
+            ..PolicyConfig::default()
+        },
     )?;
     let mut opt = Adam::new(vs.variables().into_iter().collect(), 3e-4, 1e-5);
     let obs = |b: usize| ObsTensors {

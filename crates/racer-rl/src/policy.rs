@@ -16,7 +16,7 @@
 
 use racer_sim::vector::{ActionSpec, ObsDtype, ObsPart, ObsSpec};
 use serde::{Deserialize, Serialize};
-use tch::nn::{self, Module};
+use tch::nn;
 use tch::{Kind, Tensor};
 
 use crate::RlError;
@@ -91,6 +91,18 @@ pub struct PolicyConfig {
     pub head_hidden: Vec<i64>,
     /// Initial log σ of the Gaussian head for continuous actions (−0.5).
     pub log_std_init: f64,
+    /// Compute precision of the forward pass: `fp32` (default) or `bf16` mixed precision
+    /// (fp32 master weights cast to bf16 inside forward; outputs and losses in fp32).
+    pub precision: Precision,
+}
+
+/// Forward-pass precision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    #[default]
+    Fp32,
+    Bf16,
 }
 
 impl Default for PolicyConfig {
@@ -107,6 +119,7 @@ impl Default for PolicyConfig {
             mlp_activation: Activation::Tanh,
             head_hidden: vec![128],
             log_std_init: -0.5,
+            precision: Precision::Fp32,
         }
     }
 }
@@ -176,16 +189,67 @@ fn conv_cfg(c: &ConvSpec) -> nn::ConvConfig {
     }
 }
 
-fn conv2d(p: nn::Path, i: i64, c: &ConvSpec) -> nn::Conv2D {
-    let mut conv = nn::conv2d(p, i, c.out_channels, c.kernel, conv_cfg(c));
-    tch::no_grad(|| conv.ws.init(ortho(2f64.sqrt())));
-    conv
+/// A convolution (no padding) whose forward can run in a lower precision.
+#[derive(Debug)]
+struct Conv {
+    ws: Tensor,
+    bs: Option<Tensor>,
+    stride: i64,
+    two_d: bool,
 }
 
-fn conv1d(p: nn::Path, i: i64, c: &ConvSpec) -> nn::Conv1D {
+impl Conv {
+    fn forward(&self, x: &Tensor, k: Option<Kind>) -> Tensor {
+        let (w, b) = cast(&self.ws, self.bs.as_ref(), k);
+        let s = self.stride;
+        if self.two_d {
+            x.conv2d(&w, b.as_ref(), [s, s], [0, 0], [1, 1], 1)
+        } else {
+            x.conv1d(&w, b.as_ref(), [s], [0], [1], 1)
+        }
+    }
+}
+
+fn conv2d(p: nn::Path, i: i64, c: &ConvSpec) -> Conv {
+    let mut conv = nn::conv2d(p, i, c.out_channels, c.kernel, conv_cfg(c));
+    tch::no_grad(|| conv.ws.init(ortho(2f64.sqrt())));
+    Conv {
+        ws: conv.ws,
+        bs: conv.bs,
+        stride: c.stride,
+        two_d: true,
+    }
+}
+
+fn conv1d(p: nn::Path, i: i64, c: &ConvSpec) -> Conv {
     let mut conv = nn::conv1d(p, i, c.out_channels, c.kernel, conv_cfg(c));
     tch::no_grad(|| conv.ws.init(ortho(2f64.sqrt())));
-    conv
+    Conv {
+        ws: conv.ws,
+        bs: conv.bs,
+        stride: c.stride,
+        two_d: false,
+    }
+}
+
+/// fp32 master weights cast to the compute kind inside forward (autograd flows back to fp32).
+fn cast(w: &Tensor, b: Option<&Tensor>, k: Option<Kind>) -> (Tensor, Option<Tensor>) {
+    match k {
+        None => (w.shallow_clone(), b.map(|b| b.shallow_clone())),
+        Some(k) => (w.to_kind(k), b.map(|b| b.to_kind(k))),
+    }
+}
+
+fn lin(x: &Tensor, l: &nn::Linear, k: Option<Kind>) -> Tensor {
+    let (w, b) = cast(&l.ws, l.bs.as_ref(), k);
+    x.linear(&w, b.as_ref())
+}
+
+fn to_compute(x: Tensor, k: Option<Kind>) -> Tensor {
+    match k {
+        Some(k) => x.to_kind(k),
+        None => x,
+    }
 }
 
 /// Slice of one part out of a batch row buffer: `[B, len]`.
@@ -195,8 +259,8 @@ fn part_slice(buf: &Tensor, part: &ObsPart) -> Tensor {
 
 #[derive(Debug)]
 struct CameraCnn {
-    conv1: nn::Conv2D,
-    conv2: nn::Conv2D,
+    conv1: Conv,
+    conv2: Conv,
 }
 
 impl CameraCnn {
@@ -206,8 +270,8 @@ impl CameraCnn {
             conv2: conv2d(&p / "conv2", cfg.camera_conv1.out_channels, &cfg.camera_conv2),
         }
     }
-    fn forward(&self, x: &Tensor) -> Tensor {
-        x.apply(&self.conv1).relu().apply(&self.conv2).relu()
+    fn forward(&self, x: &Tensor, k: Option<Kind>) -> Tensor {
+        self.conv2.forward(&self.conv1.forward(x, k).relu(), k).relu()
     }
 }
 
@@ -216,7 +280,7 @@ impl CameraCnn {
 struct CameraBranch {
     part: ObsPart,
     eyes: Vec<CameraCnn>,
-    fuse: nn::Conv2D,
+    fuse: Conv,
     proj: nn::Linear,
     shape: [i64; 3],
 }
@@ -264,32 +328,35 @@ impl CameraBranch {
         })
     }
 
-    fn forward(&self, u8_buf: &Tensor) -> Tensor {
+    fn forward(&self, u8_buf: &Tensor, k: Option<Kind>) -> Tensor {
         let b = u8_buf.size()[0];
         let [c, h, w] = self.shape;
         // The paper's pitfall: scale 0–255 to [0, 1] before the CNN.
-        let img = part_slice(u8_buf, &self.part).view([b, c, h, w]).to_kind(Kind::Float) / 255.0;
+        let img = to_compute(
+            part_slice(u8_buf, &self.part).view([b, c, h, w]).to_kind(Kind::Float) / 255.0,
+            k,
+        );
         let maps: Vec<Tensor> = if self.eyes.len() == 2 {
             (0..2)
-                .map(|e| self.eyes[e as usize].forward(&img.narrow(1, e, 1)))
+                .map(|e| self.eyes[e as usize].forward(&img.narrow(1, e, 1), k))
                 .collect()
         } else {
-            vec![self.eyes[0].forward(&img)]
+            vec![self.eyes[0].forward(&img, k)]
         };
         let x = if maps.len() == 1 {
             maps.into_iter().next().unwrap_or_else(|| img.shallow_clone())
         } else {
             Tensor::cat(&maps, 1)
         };
-        x.apply(&self.fuse).relu().flatten(1, -1).apply(&self.proj).relu()
+        lin(&self.fuse.forward(&x, k).relu().flatten(1, -1), &self.proj, k).relu()
     }
 }
 
 #[derive(Debug)]
 struct LidarBranch {
     part: ObsPart,
-    conv1: nn::Conv1D,
-    conv2: nn::Conv1D,
+    conv1: Conv,
+    conv2: Conv,
     proj: nn::Linear,
 }
 
@@ -317,15 +384,10 @@ impl LidarBranch {
             proj: linear(&p / "proj", c2.out_channels * out, cfg.lidar_latent, 2f64.sqrt()),
         })
     }
-    fn forward(&self, f32_buf: &Tensor) -> Tensor {
-        let x = part_slice(f32_buf, &self.part).unsqueeze(1);
-        x.apply(&self.conv1)
-            .relu()
-            .apply(&self.conv2)
-            .relu()
-            .flatten(1, -1)
-            .apply(&self.proj)
-            .relu()
+    fn forward(&self, f32_buf: &Tensor, k: Option<Kind>) -> Tensor {
+        let x = to_compute(part_slice(f32_buf, &self.part).unsqueeze(1), k);
+        let x = self.conv2.forward(&self.conv1.forward(&x, k).relu(), k).relu();
+        lin(&x.flatten(1, -1), &self.proj, k).relu()
     }
 }
 
@@ -337,7 +399,6 @@ enum Encoder {
         lidar: Option<LidarBranch>,
     },
     Mlp {
-        parts: Vec<ObsPart>,
         layers: Vec<nn::Linear>,
         act: Activation,
     },
@@ -388,7 +449,6 @@ impl Encoder {
         }
         Ok((
             Encoder::Mlp {
-                parts: spec.parts.clone(),
                 layers,
                 act: cfg.mlp_activation,
             },
@@ -396,21 +456,20 @@ impl Encoder {
         ))
     }
 
-    fn forward(&self, obs: &ObsTensors) -> Tensor {
+    fn forward(&self, obs: &ObsTensors, k: Option<Kind>) -> Tensor {
         match self {
             Encoder::Sensors { cameras, lidar } => {
-                let mut feats: Vec<Tensor> = cameras.iter().map(|c| c.forward(&obs.u8)).collect();
+                let mut feats: Vec<Tensor> = cameras.iter().map(|c| c.forward(&obs.u8, k)).collect();
                 if let Some(l) = lidar {
-                    feats.push(l.forward(&obs.f32));
+                    feats.push(l.forward(&obs.f32, k));
                 }
                 Tensor::cat(&feats, 1)
             }
-            Encoder::Mlp { parts, layers, act } => {
-                // Parts are laid out contiguously in the f32 row, in spec order.
-                let _ = parts;
-                let mut x = obs.f32.shallow_clone();
+            Encoder::Mlp { layers, act, .. } => {
+                // The f32 parts are contiguous in the row, in spec order: the whole row is the input.
+                let mut x = to_compute(obs.f32.shallow_clone(), k);
                 for l in layers {
-                    x = act.apply(&x.apply(l));
+                    x = act.apply(&lin(&x, l, k));
                 }
                 x
             }
@@ -443,12 +502,13 @@ impl Head {
             out: linear(&p / "out", dim, out_dim, out_gain),
         }
     }
-    fn forward(&self, x: &Tensor) -> Tensor {
+    fn forward(&self, x: &Tensor, k: Option<Kind>) -> Tensor {
         let mut x = x.shallow_clone();
         for l in &self.hidden {
-            x = x.apply(l).tanh();
+            x = lin(&x, l, k).tanh();
         }
-        self.out.forward(&x)
+        // Distribution parameters and values are always fp32.
+        lin(&x, &self.out, k).to_kind(Kind::Float)
     }
 }
 
@@ -470,6 +530,7 @@ pub struct Policy {
     log_std: Option<Tensor>,
     kind: ActionKind,
     latent_dim: i64,
+    compute: Option<Kind>,
 }
 
 /// Distribution outputs for a batch: logits (discrete) or means (continuous), and values.
@@ -516,6 +577,10 @@ impl Policy {
             log_std,
             kind,
             latent_dim,
+            compute: match cfg.precision {
+                Precision::Fp32 => None,
+                Precision::Bf16 => Some(Kind::BFloat16),
+            },
         })
     }
 
@@ -536,17 +601,17 @@ impl Policy {
 
     /// Distribution parameters and values for a batch.
     pub fn forward(&self, obs: &ObsTensors) -> PolicyOutput {
-        let z = self.encoder.forward(obs);
+        let z = self.encoder.forward(obs, self.compute);
         PolicyOutput {
-            dist: self.actor.forward(&z),
-            value: self.critic.forward(&z).squeeze_dim(-1),
+            dist: self.actor.forward(&z, self.compute),
+            value: self.critic.forward(&z, self.compute).squeeze_dim(-1),
         }
     }
 
     /// State values `[B]`.
     pub fn value(&self, obs: &ObsTensors) -> Tensor {
-        let z = self.encoder.forward(obs);
-        self.critic.forward(&z).squeeze_dim(-1)
+        let z = self.encoder.forward(obs, self.compute);
+        self.critic.forward(&z, self.compute).squeeze_dim(-1)
     }
 
     /// Log-probabilities `[B]` of `actions` (i64 `[B]` or f32 `[B, dim]`), entropies `[B]`

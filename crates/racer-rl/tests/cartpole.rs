@@ -3,7 +3,7 @@
 //! Also: the Gaussian head learns a continuous task with a known optimum.
 
 use racer_rl::envs::{CartPole, Target1D};
-use racer_rl::policy::PolicyConfig;
+use racer_rl::policy::{PolicyConfig, Precision};
 use racer_rl::{evaluate, DeviceChoice, PpoConfig, Trainer, TrainerConfig};
 use racer_sim::vector::VectorEnv;
 
@@ -36,14 +36,24 @@ fn cartpole_config(seed: u64) -> TrainerConfig {
 
 #[test]
 fn ppo_solves_cartpole_v1_within_100k_steps() {
-    tch::set_num_threads(1);
-    let mut env = CartPole::new(8);
     // RACER_CARTPOLE_SEED checks other seeds by hand; the suite uses seed 1.
     let seed = std::env::var("RACER_CARTPOLE_SEED")
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(1);
-    let cfg = cartpole_config(seed);
+    solve_cartpole(cartpole_config(seed));
+}
+
+#[test]
+fn bf16_mixed_precision_solves_cartpole_too() {
+    let mut cfg = cartpole_config(1);
+    cfg.policy.precision = Precision::Bf16;
+    solve_cartpole(cfg);
+}
+
+fn solve_cartpole(cfg: TrainerConfig) {
+    tch::set_num_threads(1);
+    let mut env = CartPole::new(8);
     let mut trainer = Trainer::new(cfg.clone(), env.observation_spec(), env.action_spec()).unwrap();
     let start = std::time::Instant::now();
     let mut solved_at = None;
