@@ -3,6 +3,8 @@
 
 mod commands;
 mod pictures;
+#[allow(dead_code)] // read by the report and eval commands (in progress)
+mod results;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
