@@ -28,6 +28,9 @@ enum Command {
     /// Measure simulator steps per second (time trial with cameras + LiDAR on one core and on
     /// all cores, object avoidance, head-to-bot, sensors off).
     BenchSim(commands::bench_sim::BenchSimArgs),
+    /// Measure the learner: forward latency, one PPO minibatch step with the paper's network
+    /// at 2×120×160, whole PPO iterations on the simulator, FLOP/s.
+    BenchLearn(commands::bench_learn::BenchLearnArgs),
 }
 
 fn main() -> ExitCode {
@@ -36,6 +39,7 @@ fn main() -> ExitCode {
         Command::Drive(a) => commands::drive::run(a),
         Command::Probe(a) => commands::probe::run(a),
         Command::BenchSim(a) => commands::bench_sim::run(a),
+        Command::BenchLearn(a) => commands::bench_learn::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,4 +1,5 @@
 //! One module per subcommand.
+pub mod bench_learn;
 pub mod bench_sim;
 pub mod drive;
 pub mod probe;

@@ -1,0 +1,103 @@
+//! `racer bench-learn`: learner speed — forward latency, one PPO minibatch step with the
+//! paper's network, one whole PPO iteration on the simulator — and achieved FLOP/s.
+
+use anyhow::Context;
+use racer_rl::bench::{bench_learner, paper_forward_flops};
+use racer_rl::policy::Precision;
+use racer_rl::{DeviceChoice, PpoConfig, Trainer, TrainerConfig};
+use racer_sim::config::EnvConfig;
+use racer_sim::vec_env::VecEnv;
+use racer_sim::vector::VectorEnv;
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct BenchLearnArgs {
+    /// auto, cpu or cuda.
+    #[arg(long, default_value = "auto")]
+    device: DeviceChoice,
+    /// fp32 or bf16 (mixed precision: fp32 master weights).
+    #[arg(long, default_value = "fp32", value_parser = parse_precision)]
+    precision: Precision,
+    /// Repetitions per timing.
+    #[arg(long, default_value_t = 5)]
+    reps: usize,
+    /// Envs for the batch-N forward and the full iteration.
+    #[arg(long, default_value_t = 8)]
+    envs: usize,
+    /// Also time whole PPO iterations (2048 env steps on time trial + 4 epochs).
+    #[arg(long, default_value_t = 2)]
+    iterations: usize,
+}
+
+fn parse_precision(s: &str) -> Result<Precision, String> {
+    match s {
+        "fp32" => Ok(Precision::Fp32),
+        "bf16" => Ok(Precision::Bf16),
+        _ => Err(format!("{s:?}: expected fp32 or bf16")),
+    }
+}
+
+pub fn run(args: BenchLearnArgs) -> anyhow::Result<()> {
+    let device = args.device.resolve()?;
+    println!(
+        "racer bench-learn: device {device:?}, {:?}, libtorch threads {}, {} reps",
+        args.precision,
+        tch::get_num_threads(),
+        args.reps
+    );
+    let b = bench_learner(device, args.precision, 120, 160, args.envs, 256, args.reps)?;
+    let flops = paper_forward_flops(120, 160, 5);
+    println!();
+    println!("| measurement | value |");
+    println!("|---|---|");
+    println!(
+        "| forward FLOPs per sample (2×120×160 + 64) | {:.2} MFLOP |",
+        flops / 1e6
+    );
+    println!("| forward, batch 1 | {:.2} ms |", b.forward_batch1_ms);
+    println!("| forward, batch {} | {:.2} ms |", b.batch_n, b.forward_batch_n_ms);
+    println!(
+        "| PPO minibatch step (fwd + bwd + clip + Adam), 256 | {:.1} ms |",
+        b.train_step_ms
+    );
+    println!(
+        "| achieved in the minibatch step (≈ 3× forward FLOPs) | {:.1} GFLOP/s |",
+        b.train_flops_per_s / 1e9
+    );
+    println!(
+        "| libtorch 1024² fp32 matmul | {:.1} GFLOP/s |",
+        b.matmul_flops_per_s / 1e9
+    );
+    if args.iterations == 0 {
+        return Ok(());
+    }
+    let cfg = EnvConfig::default();
+    let mut env = VecEnv::new(&cfg, args.envs, 1, None).context("building the time-trial env")?;
+    env.reset(1);
+    let mut policy = racer_rl::PolicyConfig::default();
+    policy.precision = args.precision;
+    let mut trainer = Trainer::new(
+        TrainerConfig {
+            ppo: PpoConfig::default(),
+            policy,
+            seed: 1,
+            device: args.device,
+        },
+        env.observation_spec(),
+        env.action_spec(),
+    )?;
+    for i in 0..args.iterations {
+        let t = Instant::now();
+        let stats = trainer.train_iteration(&mut env)?;
+        let scalars = stats.scalars();
+        let get = |k: &str| scalars.iter().find(|(n, _)| n == k).map_or(f64::NAN, |(_, v)| *v);
+        println!(
+            "| PPO iteration {} (2048 steps, {} envs, 4 epochs × 8 minibatches) | {:.2} s (rollout fps {:.0}) |",
+            i + 1,
+            args.envs,
+            t.elapsed().as_secs_f64(),
+            get("time/fps")
+        );
+    }
+    Ok(())
+}
