@@ -74,8 +74,10 @@ pub fn run(args: BenchLearnArgs) -> anyhow::Result<()> {
     let cfg = EnvConfig::default();
     let mut env = VecEnv::new(&cfg, args.envs, 1, None).context("building the time-trial env")?;
     env.reset(1);
-    let mut policy = racer_rl::PolicyConfig::default();
-    policy.precision = args.precision;
+    let policy = racer_rl::PolicyConfig {
+        precision: args.precision,
+        ..racer_rl::PolicyConfig::default()
+    };
     let mut trainer = Trainer::new(
         TrainerConfig {
             ppo: PpoConfig::default(),
