@@ -20,7 +20,9 @@ pub struct MetricsLogger {
 }
 
 impl MetricsLogger {
-    /// Creates (or appends to) the logs in `dir`.
+    /// Creates (or appends to) the logs in `dir`. An existing `progress.csv` is read back, so
+    /// that a resumed run's rows follow the earlier ones (the CSV is rewritten from memory
+    /// whenever its header widens).
     pub fn create(dir: &Path) -> Result<Self, RlError> {
         std::fs::create_dir_all(dir).map_err(|e| RlError::io(dir, e))?;
         let jp = dir.join("progress.jsonl");
@@ -29,10 +31,11 @@ impl MetricsLogger {
             .append(true)
             .open(&jp)
             .map_err(|e| RlError::io(&jp, e))?;
+        let (columns, rows) = read_csv(&dir.join("progress.csv"))?;
         Ok(MetricsLogger {
             dir: dir.to_path_buf(),
-            columns: Vec::new(),
-            rows: Vec::new(),
+            columns,
+            rows,
             jsonl,
             tb: EventWriter::create(dir)?,
         })
@@ -99,6 +102,34 @@ impl MetricsLogger {
     }
 }
 
+/// One CSV row: column → value.
+type Row = BTreeMap<String, f64>;
+
+/// Reads a `progress.csv` written by [`MetricsLogger`]: its columns and rows (empty cells
+/// are missing values). A missing file is no rows.
+fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Row>), RlError> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((Vec::new(), Vec::new())),
+        Err(e) => return Err(RlError::io(path, e)),
+    };
+    let mut lines = text.lines();
+    let Some(header) = lines.next().filter(|h| !h.is_empty()) else {
+        return Ok((Vec::new(), Vec::new()));
+    };
+    let columns: Vec<String> = header.split(',').map(str::to_string).collect();
+    let mut rows = Vec::new();
+    for line in lines.filter(|l| !l.is_empty()) {
+        let row = columns
+            .iter()
+            .zip(line.split(','))
+            .filter_map(|(c, v)| v.parse::<f64>().ok().map(|x| (c.clone(), x)))
+            .collect();
+        rows.push(row);
+    }
+    Ok((columns, rows))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -120,6 +151,24 @@ mod tests {
                 .count(),
             3
         );
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn create_keeps_earlier_rows() {
+        let dir = std::env::temp_dir().join(format!("racer-metrics-resume-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        {
+            let mut m = MetricsLogger::create(&dir).unwrap();
+            m.log(1, &[("a".into(), 1.0)]).unwrap();
+            m.log(2, &[("a".into(), 2.0)]).unwrap();
+        }
+        let mut m = MetricsLogger::create(&dir).unwrap();
+        m.log(3, &[("a".into(), 3.0)]).unwrap();
+        // A new column rewrites the file from memory: the rows of the first logger survive.
+        m.log(4, &[("a".into(), 4.0), ("b".into(), 5.0)]).unwrap();
+        let csv = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
+        assert_eq!(csv, "a,b\n1,\n2,\n3,\n4,5\n");
         let _ = std::fs::remove_dir_all(dir);
     }
 }

@@ -2,9 +2,12 @@
 //! chain once on failure. The work lives in the library crates (racer-sim, racer-rl).
 
 mod commands;
+mod evaluation;
+mod experiment;
 mod pictures;
-#[allow(dead_code)] // read by the report and eval commands (in progress)
 mod results;
+mod stats;
+mod training;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -28,6 +31,15 @@ enum Command {
     /// Measure simulator steps per second (time trial with cameras + LiDAR on one core and on
     /// all cores, object avoidance, head-to-bot, sensors off).
     BenchSim(commands::bench_sim::BenchSimArgs),
+    /// Train one experiment (TOML) into a stage directory: checkpoints, progress.csv/jsonl,
+    /// TensorBoard events, DONE.
+    Train(commands::train::TrainArgs),
+    /// Run a manifest's stages in dependency order (resuming an interrupted run), then the
+    /// final evaluation.
+    Pipeline(commands::pipeline::PipelineArgs),
+    /// Evaluate a checkpoint on one track and race type (deterministic policy, N spread
+    /// starts, bootstrap 95 % intervals); writes results.json and results.md.
+    Eval(commands::eval::EvalArgs),
 }
 
 fn main() -> ExitCode {
@@ -36,6 +48,9 @@ fn main() -> ExitCode {
         Command::Drive(a) => commands::drive::run(a),
         Command::Probe(a) => commands::probe::run(a),
         Command::BenchSim(a) => commands::bench_sim::run(a),
+        Command::Train(a) => commands::train::run(a),
+        Command::Pipeline(a) => commands::pipeline::run(a),
+        Command::Eval(a) => commands::eval::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

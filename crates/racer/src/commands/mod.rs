@@ -1,7 +1,10 @@
 //! One module per subcommand.
 pub mod bench_sim;
 pub mod drive;
+pub mod eval;
+pub mod pipeline;
 pub mod probe;
+pub mod train;
 
 use anyhow::Context;
 use racer_sim::config::{EnvConfig, RaceType};

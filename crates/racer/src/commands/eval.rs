@@ -1,0 +1,84 @@
+//! `racer eval`: one checkpoint on one scenario (the final evaluation's protocol).
+
+use crate::evaluation::{eval_cell, write_results, Agent, DEFAULT_EVAL_SEED, MAX_EVAL_STEPS};
+use crate::results::EvalResults;
+use racer_sim::config::RaceType;
+use std::path::PathBuf;
+
+/// Evaluates a checkpoint with the final-evaluation protocol: deterministic (argmax)
+/// policy, forward direction, episode k of N starting at k/N of the lap, obstacles and bots
+/// placed from a fixed seed, at most 100 000 steps per episode. Reports completion rate,
+/// mean progress and mean lap time (completed episodes, simulated s) with bootstrap 95 %
+/// intervals, and the project criterion (5 consecutive 100 % episodes). Writes
+/// results.json and results.md into --out.
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// A checkpoint JSON (`…/checkpoints/iter_NNNNNN.json`).
+    checkpoint: PathBuf,
+    /// Track: reInvent2019_wide, reInvent2019_track, Vegas_track, or a waypoint file.
+    #[arg(long, default_value = "reInvent2019_wide")]
+    track: String,
+    /// time_trial, object_avoidance or head_to_bot.
+    #[arg(long, default_value = "time_trial", value_parser = super::parse_race_type)]
+    race_type: RaceType,
+    /// Evaluation episodes.
+    #[arg(long, default_value_t = 20)]
+    episodes: usize,
+    /// Seed of obstacle and bot placement.
+    #[arg(long, default_value_t = DEFAULT_EVAL_SEED)]
+    seed: u64,
+    /// Step cap per episode (at most 100 000).
+    #[arg(long, default_value_t = MAX_EVAL_STEPS)]
+    max_steps: u64,
+    /// Experiment TOML giving the env (sensors, camera, actions); default: the stage's
+    /// config.toml beside checkpoints/, else the checkpoint's model_metadata.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Agent name in the table (default: the stage directory's name).
+    #[arg(long)]
+    agent: Option<String>,
+    /// Output directory (default: CHECKPOINT without .json, plus `_eval`, beside it).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    if args.episodes == 0 {
+        anyhow::bail!("--episodes must be at least 1");
+    }
+    let name = args.agent.clone().unwrap_or_else(|| {
+        args.checkpoint
+            .parent()
+            .and_then(|p| p.parent())
+            .and_then(|p| p.file_name())
+            .and_then(|n| n.to_str())
+            .unwrap_or("agent")
+            .to_string()
+    });
+    let agent = Agent::load(&name, &args.checkpoint, args.config.as_deref())?;
+    let native = agent.env.race_type() == args.race_type && agent.env.world_name == args.track;
+    let cell = eval_cell(
+        &agent,
+        args.race_type,
+        &args.track,
+        native,
+        args.episodes,
+        args.seed,
+        args.max_steps,
+    )?;
+    let out = args.out.unwrap_or_else(|| {
+        let stem = args
+            .checkpoint
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("checkpoint");
+        args.checkpoint.with_file_name(format!("{stem}_eval"))
+    });
+    let results = EvalResults {
+        checkpoints: vec![(name, args.checkpoint.display().to_string())],
+        cells: vec![cell],
+    };
+    write_results(&out, &results)?;
+    println!("wrote {}/results.json and results.md", out.display());
+    Ok(())
+}

@@ -1,0 +1,175 @@
+//! `racer pipeline`: every stage of a manifest in dependency order, then the final
+//! evaluation (and the report).
+
+use crate::evaluation::{eval_cell, write_results, Agent, TRACKS};
+use crate::experiment::{resolve_init_path, Manifest};
+use crate::results::EvalResults;
+use crate::training::train_stage;
+use anyhow::Context;
+use racer_sim::config::RaceType;
+use std::path::{Path, PathBuf};
+
+/// Runs a manifest into OUT_DIR/<stage>/ in dependency order. Run again after an
+/// interruption, it resumes: stages with DONE are skipped, a stage with checkpoints but no
+/// DONE resumes exactly from its latest checkpoint. Then the final evaluation (paper §5.2,
+/// Table 6) into OUT_DIR/eval/results.{json,md}: every agent on its native scenario, every
+/// time-trial agent on all three tracks, time-trial agents trained from scratch also on
+/// the object-avoidance and head-to-bot scenarios of the manifest (the no-adaptation
+/// baseline); see `racer eval --help` for the protocol.
+#[derive(clap::Args)]
+pub struct PipelineArgs {
+    /// Manifest TOML: out_dir, final_eval_episodes, [defaults], [[experiment]] (see
+    /// configs/paper.toml).
+    manifest: PathBuf,
+    /// Shrink the manifest to finish in minutes (same stages and artefacts): iterations ÷ 50
+    /// (at least 2), 4 envs, 256-step rollouts in minibatches of 64, 80×60 cameras,
+    /// evaluation and checkpoints every 2 iterations (2 episodes), 5 final-evaluation
+    /// episodes per cell, out_dir + "-quick". configs/quick.toml is the same, spelled out.
+    #[arg(long)]
+    quick: bool,
+    /// Skip the final evaluation.
+    #[arg(long)]
+    no_eval: bool,
+}
+
+/// One planned cell of the final evaluation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedCell {
+    pub agent: String,
+    pub race: RaceType,
+    pub track: String,
+    pub native: bool,
+}
+
+/// The final-evaluation matrix of a manifest (see [`PipelineArgs`]).
+pub fn plan(m: &Manifest) -> Vec<PlannedCell> {
+    let mut cells: Vec<PlannedCell> = Vec::new();
+    let mut add = |agent: &str, race: RaceType, track: &str, native: bool| {
+        if !cells
+            .iter()
+            .any(|c| c.agent == agent && c.race == race && c.track == track)
+        {
+            cells.push(PlannedCell {
+                agent: agent.into(),
+                race,
+                track: track.into(),
+                native,
+            });
+        }
+    };
+    let order = m.order().unwrap_or_else(|_| (0..m.experiments.len()).collect());
+    for &i in &order {
+        let e = &m.experiments[i];
+        let race = e.env.race_type();
+        add(&e.name, race, &e.env.world_name, true);
+        if race == RaceType::TimeTrial {
+            for t in TRACKS {
+                add(&e.name, race, t, false);
+            }
+        }
+    }
+    // No-adaptation baseline: from-scratch time-trial agents on the other race types.
+    for &i in &order {
+        let e = &m.experiments[i];
+        if e.env.race_type() != RaceType::TimeTrial || e.init_from.is_some() {
+            continue;
+        }
+        for &j in &order {
+            let o = &m.experiments[j];
+            let r = o.env.race_type();
+            if r != RaceType::TimeTrial {
+                add(&e.name, r, &o.env.world_name, false);
+            }
+        }
+    }
+    cells
+}
+
+pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
+    let mut m = Manifest::from_file(&args.manifest)?;
+    if args.quick {
+        m = m.quick();
+    }
+    let out = m.out_dir.clone();
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let mut text = m.text.clone();
+    if args.quick {
+        text.push_str("\n# Run with --quick (see `racer pipeline --help`).\n");
+    }
+    crate::evaluation::write_atomic(&out.join("manifest.toml"), text.as_bytes())?;
+    let mut finals: Vec<(String, PathBuf)> = Vec::new();
+    for i in m.order()? {
+        let e = &m.experiments[i];
+        let dir = out.join(&e.name);
+        let init = match (m.parent(e), e.init_from.as_deref()) {
+            (Some(p), _) => Some(
+                resolve_init_path(&out.join(&p.name))
+                    .with_context(|| format!("`{}` warm-starts from `{}`", e.name, p.name))?,
+            ),
+            (None, Some(path)) => Some(resolve_init_path(Path::new(path))?),
+            (None, None) => None,
+        };
+        println!("== stage {} ({} iterations) -> {}", e.name, e.iterations, dir.display());
+        let ck = train_stage(e, init.as_deref(), &dir, true)?;
+        finals.push((e.name.clone(), ck));
+    }
+    if !args.no_eval {
+        let results = final_evaluation(&m, &finals)?;
+        let dir = out.join("eval");
+        write_results(&dir, &results)?;
+        println!("wrote {}/results.json and results.md", dir.display());
+    }
+    // REPORT HOOK: once `racer report` is merged, write the report here:
+    // crate::commands::report::write_report(&out)?;
+    Ok(())
+}
+
+/// Runs the evaluation matrix of [`plan`] over the stages' final checkpoints.
+pub fn final_evaluation(m: &Manifest, finals: &[(String, PathBuf)]) -> anyhow::Result<EvalResults> {
+    let cells = plan(m);
+    let mut results = EvalResults::default();
+    for (name, ck) in finals {
+        if !cells.iter().any(|c| &c.agent == name) {
+            continue;
+        }
+        let agent = Agent::load(name, ck, None)?;
+        results
+            .checkpoints
+            .push((name.clone(), agent.checkpoint.display().to_string()));
+        for c in cells.iter().filter(|c| &c.agent == name) {
+            results.cells.push(eval_cell(
+                &agent,
+                c.race,
+                &c.track,
+                c.native,
+                m.final_eval_episodes,
+                m.final_eval_seed,
+                m.final_eval_max_steps,
+            )?);
+        }
+    }
+    Ok(results)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_plan_is_table6_plus_tracks() {
+        let m = Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/paper.toml")).unwrap();
+        let p = plan(&m);
+        let has = |a: &str, r: RaceType, t: &str| p.iter().any(|c| c.agent == a && c.race == r && c.track == t);
+        for a in ["tt_wide", "tt_track", "tt_vegas"] {
+            for t in TRACKS {
+                assert!(has(a, RaceType::TimeTrial, t), "{a} {t}");
+            }
+        }
+        assert!(has("oa_part2", RaceType::ObjectAvoidance, TRACKS[0]));
+        assert!(has("h2b_part2", RaceType::HeadToBot, TRACKS[0]));
+        assert!(has("tt_wide", RaceType::ObjectAvoidance, TRACKS[0]));
+        assert!(has("tt_wide", RaceType::HeadToBot, TRACKS[0]));
+        assert_eq!(p.len(), 9 + 2 + 2);
+        assert_eq!(p.iter().filter(|c| c.native).count(), 5);
+    }
+}

@@ -1,0 +1,439 @@
+//! The final evaluation (paper §5.2, Table 6) and its files.
+//!
+//! **Protocol.** For each (agent, scenario, track) cell, N episodes (default 20):
+//! - the policy acts deterministically (argmax of the discrete head, mean of a Gaussian);
+//! - the car drives the track's forward direction only (no alternation);
+//! - episode k of N starts at fraction k/N of the lap, so the episodes differ and cover the
+//!   whole track (the simapp's evaluation starts every episode at the same place, which makes
+//!   a deterministic time-trial policy's N episodes identical);
+//! - obstacles and bots are placed from a fixed evaluation seed (episode k uses the env RNG
+//!   seeded from `(seed, k)`), so every agent meets the same layouts;
+//! - an episode ends as in training (lap complete, crash, off track, reversed, immobilised)
+//!   or after at most 100 000 steps.
+//!
+//! Per cell: completion rate, mean progress and mean lap time over completed episodes
+//! (simulated seconds), each with a percentile-bootstrap 95 % interval (10 000 resamples,
+//! seeded), and the project criterion (5 consecutive episodes at 100 % progress, in episode
+//! order).
+
+use crate::experiment::Experiment;
+use crate::results::{EpisodeResult, Estimate, EvalCell, EvalResults};
+use crate::stats::{bootstrap_mean, consecutive_completions, RESAMPLES};
+use anyhow::Context;
+use racer_rl::policy::ActionKind;
+use racer_rl::ppo::{act, ActBuffers};
+use racer_rl::Trainer;
+use racer_sim::config::{EnvConfig, RaceType};
+use racer_sim::env::{EnvShared, RacerEnv};
+use racer_sim::episode::EpisodeStatus;
+use racer_sim::vector::ObsBatch;
+use rand::SeedableRng;
+use rand_pcg::Pcg64;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// The three tracks of the project.
+pub const TRACKS: [&str; 3] = ["reInvent2019_wide", "reInvent2019_track", "Vegas_track"];
+
+/// Step cap of an evaluation episode.
+pub const MAX_EVAL_STEPS: u64 = 100_000;
+
+/// Default seed of obstacle/bot placement in evaluations.
+pub const DEFAULT_EVAL_SEED: u64 = 2_000_000;
+
+/// `time_trial`, `object_avoidance` or `head_to_bot`.
+pub fn race_name(r: RaceType) -> &'static str {
+    match r {
+        RaceType::TimeTrial => "time_trial",
+        RaceType::ObjectAvoidance => "object_avoidance",
+        RaceType::HeadToBot => "head_to_bot",
+    }
+}
+
+/// A trained agent ready to evaluate: its network and the env settings it was trained with.
+pub struct Agent {
+    pub name: String,
+    pub checkpoint: PathBuf,
+    pub trainer: Trainer,
+    /// Sensors, camera, action space etc. of its training env.
+    pub env: EnvConfig,
+}
+
+impl Agent {
+    /// Loads a checkpoint. The env settings come from `config` (an experiment TOML), else the
+    /// stage's `config.toml` (the checkpoint's `../../config.toml`), else the simulator's
+    /// defaults with the checkpoint's `sensor` and `action_space`.
+    pub fn load(name: &str, checkpoint: &Path, config: Option<&Path>) -> anyhow::Result<Agent> {
+        let trainer =
+            Trainer::resume(checkpoint).with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
+        let stage_cfg = checkpoint
+            .parent()
+            .and_then(Path::parent)
+            .map(|d| d.join("config.toml"))
+            .filter(|p| p.is_file());
+        let env = match config.map(Path::to_path_buf).or(stage_cfg) {
+            Some(p) => {
+                let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+                let table: toml::Table = text.parse().with_context(|| format!("parsing {}", p.display()))?;
+                Experiment::from_table(&table, &p.display().to_string(), "experiment")?.env
+            }
+            None => {
+                let meta = racer_rl::checkpoint::read_meta(checkpoint)?;
+                let mut env = EnvConfig::default();
+                if let Some(md) = meta.model_metadata {
+                    if let Some(s) = md.get("sensor") {
+                        env.sensor = serde_json::from_value(s.clone()).context("model_metadata.sensor")?;
+                    }
+                    if let Some(a) = md.get("action_space") {
+                        env.action_space = serde_json::from_value(a.clone()).context("model_metadata.action_space")?;
+                    }
+                }
+                env
+            }
+        };
+        Ok(Agent {
+            name: name.to_string(),
+            checkpoint: checkpoint.to_path_buf(),
+            trainer,
+            env,
+        })
+    }
+
+    /// The env of one evaluation cell (see the module docs).
+    pub fn scenario_env(&self, track: &str, race: RaceType, max_steps: u64) -> EnvConfig {
+        let mut cfg = self.env.clone().with_race_type(race).for_evaluation();
+        cfg.world_name = track.to_string();
+        cfg.reverse_dir = false;
+        cfg.start_position = 0.0;
+        // Spreads env k's start to k/N of the lap (RacerEnv::new); each env runs one episode.
+        cfg.change_start_position = true;
+        cfg.max_steps = max_steps.clamp(1, MAX_EVAL_STEPS);
+        cfg
+    }
+
+    /// Runs `episodes` evaluation episodes of one scenario; `on_episode` is called as each ends.
+    pub fn run_episodes(
+        &self,
+        cfg: &EnvConfig,
+        episodes: usize,
+        seed: u64,
+        mut on_episode: impl FnMut(&EpisodeResult),
+    ) -> anyhow::Result<Vec<EpisodeResult>> {
+        let shared =
+            EnvShared::new(cfg).with_context(|| format!("building the evaluation env on {}", cfg.world_name))?;
+        let n = episodes.max(1);
+        let spec = shared.obs_spec().clone();
+        let mut envs: Vec<RacerEnv> = (0..n).map(|k| RacerEnv::new(shared.clone(), seed, k, n)).collect();
+        let mut bufs: Vec<(Vec<f32>, Vec<u8>)> = (0..n)
+            .map(|_| (vec![0.0; spec.f32_len], vec![0; spec.u8_len]))
+            .collect();
+        let mut obs = ObsBatch::zeros(&spec, n);
+        for (k, (env, (f, u))) in envs.iter_mut().zip(bufs.iter_mut()).enumerate() {
+            env.reset(f, u);
+            obs.f32_row_mut(k).copy_from_slice(f);
+            obs.u8_row_mut(k).copy_from_slice(u);
+        }
+        let mut results: Vec<Option<EpisodeResult>> = vec![None; n];
+        let policy = self.trainer.policy();
+        let kind = policy.action_kind();
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let mut buf = ActBuffers::default();
+        let mut commands = vec![racer_sim::action::Command::default(); n];
+        while results.iter().any(Option::is_none) {
+            act(policy, &obs, self.trainer.device(), true, &mut rng, &mut buf);
+            for k in 0..n {
+                if results[k].is_some() {
+                    continue;
+                }
+                commands[k] = match kind {
+                    ActionKind::Discrete(_) => envs[k].decode_discrete(buf.discrete[k]),
+                    ActionKind::Continuous(_) => envs[k].decode_continuous(&buf.continuous[2 * k..2 * k + 2]),
+                }
+                .map_err(|e| anyhow::anyhow!("evaluation env {k}: {e}"))?;
+            }
+            let finished: Vec<Option<EpisodeResult>> = envs
+                .par_iter_mut()
+                .zip(bufs.par_iter_mut())
+                .zip(results.par_iter())
+                .zip(commands.par_iter())
+                .map(|(((env, (f, u)), done), cmd)| {
+                    if done.is_some() {
+                        return None;
+                    }
+                    let out = env.step(*cmd, f, u);
+                    out.status.is_done().then(|| {
+                        let p = env.params();
+                        let completed = out.status == EpisodeStatus::LapComplete;
+                        EpisodeResult {
+                            progress: p.progress,
+                            lap_time: completed.then(|| env.sim_time()),
+                            completed,
+                            status: out.status.as_str().to_string(),
+                            steps: p.steps as u64,
+                            episode_return: env.episode_return(),
+                        }
+                    })
+                })
+                .collect();
+            for (k, f) in finished.into_iter().enumerate() {
+                if let Some(r) = f {
+                    on_episode(&r);
+                    results[k] = Some(r);
+                }
+            }
+            for k in 0..n {
+                if results[k].is_none() {
+                    obs.f32_row_mut(k).copy_from_slice(&bufs[k].0);
+                    obs.u8_row_mut(k).copy_from_slice(&bufs[k].1);
+                }
+            }
+        }
+        Ok(results.into_iter().flatten().collect())
+    }
+}
+
+/// Summarises a cell's episodes (bootstrap seeds derived from `seed`).
+pub fn make_cell(
+    agent: &str,
+    scenario: RaceType,
+    track: &str,
+    native: bool,
+    episodes: Vec<EpisodeResult>,
+    seed: u64,
+) -> EvalCell {
+    let completed: Vec<bool> = episodes.iter().map(|e| e.completed).collect();
+    let flags: Vec<f64> = completed.iter().map(|&c| if c { 1.0 } else { 0.0 }).collect();
+    let progress: Vec<f64> = episodes.iter().map(|e| e.progress).collect();
+    let laps: Vec<f64> = episodes.iter().filter_map(|e| e.lap_time).collect();
+    let zero = Estimate {
+        mean: 0.0,
+        lo: 0.0,
+        hi: 0.0,
+    };
+    EvalCell {
+        agent: agent.to_string(),
+        scenario: race_name(scenario).to_string(),
+        track: track.to_string(),
+        native,
+        completion_rate: bootstrap_mean(&flags, RESAMPLES, seed).unwrap_or(zero),
+        progress: bootstrap_mean(&progress, RESAMPLES, seed.wrapping_add(1)).unwrap_or(zero),
+        lap_time: bootstrap_mean(&laps, RESAMPLES, seed.wrapping_add(2)),
+        criterion_met: consecutive_completions(&completed, 5),
+        episodes,
+    }
+}
+
+fn fmt_est(e: &Estimate, scale: f64, digits: usize) -> String {
+    format!(
+        "{:.d$} [{:.d$}, {:.d$}]",
+        e.mean * scale,
+        e.lo * scale,
+        e.hi * scale,
+        d = digits
+    )
+}
+
+fn cell_columns(c: Option<&EvalCell>) -> [String; 3] {
+    match c {
+        None => ["—".into(), "—".into(), "—".into()],
+        Some(c) => [
+            format!(
+                "{}{}",
+                fmt_est(&c.completion_rate, 1.0, 2),
+                if c.criterion_met { " ✓" } else { "" }
+            ),
+            fmt_est(&c.progress, 1.0, 1),
+            c.lap_time.as_ref().map_or("n/a".into(), |l| fmt_est(l, 1.0, 2)),
+        ],
+    }
+}
+
+/// `results.md`: a table laid out like the paper's Table 6, then the per-track time-trial
+/// cells.
+pub fn markdown(r: &EvalResults) -> String {
+    let mut agents: Vec<&str> = Vec::new();
+    for c in &r.cells {
+        if !agents.contains(&c.agent.as_str()) {
+            agents.push(&c.agent);
+        }
+    }
+    let n_eps = r.cells.iter().map(|c| c.episodes.len()).max().unwrap_or(0);
+    let mut s = String::new();
+    s.push_str(&format!(
+        "# Final evaluation\n\nn = {n_eps} episodes per cell (deterministic policy, forward direction, \
+         episode k of n starting at k/n of the lap, fixed obstacle/bot seed). Compl. = fraction of \
+         episodes reaching 100 % progress; Prog. = mean progress (%); Lap = mean lap time over \
+         completed episodes (simulated s). Brackets: bootstrap 95 % CI. ✓ = project criterion met \
+         (5 consecutive episodes at 100 %). “—”: not evaluated; “n/a”: no completed lap.\n\n"
+    ));
+    s.push_str("| Agent | Time-Trial Compl. | TT Prog. (%) | TT Lap (s) | Object-Avoidance Compl. | OA Prog. (%) | OA Lap (s) | Head-to-Bot Compl. | H2B Prog. (%) | H2B Lap (s) |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+    for a in &agents {
+        let mut row = format!("| `{a}` ");
+        for scen in ["time_trial", "object_avoidance", "head_to_bot"] {
+            let mine: Vec<&EvalCell> = r.cells.iter().filter(|c| c.agent == *a && c.scenario == scen).collect();
+            let pick = mine
+                .iter()
+                .find(|c| c.native)
+                .or_else(|| mine.iter().find(|c| c.track == TRACKS[0]))
+                .or(mine.first())
+                .copied();
+            for col in cell_columns(pick) {
+                row.push_str(&format!("| {col} "));
+            }
+        }
+        row.push_str("|\n");
+        s.push_str(&row);
+    }
+    let tt_agents: Vec<&str> = agents
+        .iter()
+        .copied()
+        .filter(|a| r.cells.iter().any(|c| c.agent == *a && c.scenario == "time_trial"))
+        .collect();
+    if !tt_agents.is_empty() {
+        let mut tracks: Vec<&str> = TRACKS.to_vec();
+        for c in &r.cells {
+            if c.scenario == "time_trial" && !tracks.contains(&c.track.as_str()) {
+                tracks.push(&c.track);
+            }
+        }
+        s.push_str("\n## Time trial on every track\n\n| Agent |");
+        for t in &tracks {
+            s.push_str(&format!(" {t} Compl. | Prog. (%) | Lap (s) |"));
+        }
+        s.push_str("\n|---|");
+        for _ in &tracks {
+            s.push_str("---|---|---|");
+        }
+        s.push('\n');
+        for a in &tt_agents {
+            s.push_str(&format!("| `{a}` |"));
+            for t in &tracks {
+                let c = r
+                    .cells
+                    .iter()
+                    .find(|c| c.agent == *a && c.scenario == "time_trial" && c.track == *t);
+                for col in cell_columns(c) {
+                    s.push_str(&format!(" {col} |"));
+                }
+            }
+            s.push('\n');
+        }
+    }
+    s.push_str("\n## Checkpoints\n\n");
+    for (a, p) in &r.checkpoints {
+        s.push_str(&format!("- `{a}`: `{p}`\n"));
+    }
+    s
+}
+
+/// Writes `dir/results.json` and `dir/results.md`.
+pub fn write_results(dir: &Path, r: &EvalResults) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let json = dir.join("results.json");
+    let text = serde_json::to_string_pretty(r)?;
+    write_atomic(&json, text.as_bytes())?;
+    write_atomic(&dir.join("results.md"), markdown(r).as_bytes())
+}
+
+/// Writes a file under a temporary name and renames it into place.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    let tmp = path.with_file_name(format!(".tmp-{}-{name}", std::process::id()));
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+}
+
+/// A progress bar over evaluation episodes.
+pub fn episode_bar(total: u64, prefix: String) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new(total);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} episodes {msg} ({elapsed})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(prefix);
+    pb
+}
+
+/// Evaluates one cell with a progress bar; returns the cell.
+pub fn eval_cell(
+    agent: &Agent,
+    race: RaceType,
+    track: &str,
+    native: bool,
+    episodes: usize,
+    seed: u64,
+    max_steps: u64,
+) -> anyhow::Result<EvalCell> {
+    let cfg = agent.scenario_env(track, race, max_steps);
+    let pb = episode_bar(
+        episodes as u64,
+        format!("eval {} {} {}", agent.name, race_name(race), track),
+    );
+    let (mut done, mut completed, mut prog) = (0usize, 0usize, 0.0f64);
+    let eps = agent.run_episodes(&cfg, episodes, seed, |e| {
+        done += 1;
+        completed += e.completed as usize;
+        prog += e.progress;
+        pb.set_message(format!("compl {completed}/{done} prog {:.1}%", prog / done as f64));
+        pb.inc(1);
+    })?;
+    pb.finish_and_clear();
+    let cell = make_cell(&agent.name, race, track, native, eps, seed);
+    let line = format!(
+        "eval {:<10} {:<16} {:<18} compl {:.2} prog {:.1}% lap {}{}",
+        cell.agent,
+        cell.scenario,
+        cell.track,
+        cell.completion_rate.mean,
+        cell.progress.mean,
+        cell.lap_time.map_or("n/a".into(), |l| format!("{:.2}s", l.mean)),
+        if cell.criterion_met { " (criterion met)" } else { "" }
+    );
+    println!("{line}");
+    Ok(cell)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ep(progress: f64, lap: Option<f64>) -> EpisodeResult {
+        EpisodeResult {
+            progress,
+            lap_time: lap,
+            completed: lap.is_some(),
+            status: if lap.is_some() { "lap_complete" } else { "off_track" }.into(),
+            steps: 10,
+            episode_return: 1.0,
+        }
+    }
+
+    #[test]
+    fn markdown_has_table6_layout() {
+        let a = make_cell(
+            "tt_wide",
+            RaceType::TimeTrial,
+            TRACKS[0],
+            true,
+            vec![ep(100.0, Some(40.0)), ep(50.0, None)],
+            1,
+        );
+        let b = make_cell(
+            "tt_wide",
+            RaceType::ObjectAvoidance,
+            TRACKS[0],
+            false,
+            vec![ep(10.0, None)],
+            1,
+        );
+        let r = EvalResults {
+            checkpoints: vec![("tt_wide".into(), "x.json".into())],
+            cells: vec![a, b],
+        };
+        let md = markdown(&r);
+        assert!(md.contains("| `tt_wide` | 0.50 [0.00, 1.00] | 75.0 [50.0, 100.0] | 40.00 [40.00, 40.00] | 0.00 [0.00, 0.00] | 10.0 [10.0, 10.0] | n/a | — | — | — |"), "{md}");
+        assert!(md.contains("Time trial on every track"));
+    }
+}

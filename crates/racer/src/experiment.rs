@@ -1,0 +1,696 @@
+//! Experiments and manifests (paper §4, Tables 3–5).
+//!
+//! An **experiment** is one training stage, as a TOML table:
+//!
+//! ```toml
+//! name = "tt_wide"
+//! seed = 0
+//! num_envs = 8            # vectorised envs (default 8)
+//! # threads = 2           # env worker threads (default: one per core)
+//! device = "auto"         # auto | cpu | cuda
+//! iterations = 200
+//! eval_interval = 10      # evaluate every N iterations (0: never)
+//! eval_episodes = 10      # episodes per training-time evaluation
+//! checkpoint_interval = 10
+//! # init_from = "runs/x/checkpoints/iter_000200.json"  # or, in a manifest, an experiment name
+//! race_type = "time_trial" # time_trial | object_avoidance | head_to_bot (shorthand)
+//! [env]                   # racer_sim::config::EnvConfig (GT key names; upper-case aliases)
+//! world_name = "reInvent2019_wide"
+//! [ppo]                   # racer_rl::PpoConfig (Table 3 defaults)
+//! learning_rate = 3e-4
+//! [policy]                # racer_rl::PolicyConfig
+//! ```
+//!
+//! `race_type` sets the obstacle/bot counts and the reward function
+//! ([`EnvConfig::with_race_type`]); keys given explicitly in `[env]`
+//! (`number_of_obstacles`, `object_positions`, `number_of_bot_cars`, `reward_function`) win
+//! over it. `ppo.total_iterations` (used only by `anneal_lr`) is set to `iterations`.
+//!
+//! A **manifest** lists stages: top-level `out_dir`, `final_eval_episodes` (20),
+//! `final_eval_seed`, `final_eval_max_steps` (100 000), an optional `[defaults]` experiment table merged under every
+//! `[[experiment]]` (TOML tables merged key by key, nested tables recursively; the
+//! experiment's own keys win). `init_from` naming another experiment of the manifest makes
+//! it a dependency; stages run in dependency order, and cycles are errors.
+
+use anyhow::{anyhow, bail, Context};
+use racer_rl::{DeviceChoice, PolicyConfig, PpoConfig};
+use racer_sim::config::{ConfigError, EnvConfig, RaceType};
+use racer_sim::env::EnvShared;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+fn default_num_envs() -> usize {
+    8
+}
+fn default_ten() -> u64 {
+    10
+}
+fn default_eval_episodes() -> usize {
+    10
+}
+
+/// One training stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Experiment {
+    /// Stage name; also its directory under the manifest's `out_dir`.
+    pub name: String,
+    /// Seeds the network init, the sampling RNG and the training envs.
+    #[serde(default)]
+    pub seed: u64,
+    /// Vectorised training envs.
+    #[serde(default = "default_num_envs")]
+    pub num_envs: usize,
+    /// Env worker threads (default: one per core, at most one per env).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub threads: Option<usize>,
+    #[serde(default)]
+    pub device: DeviceChoice,
+    /// PPO iterations (rollout + update).
+    pub iterations: u64,
+    #[serde(default = "default_ten")]
+    pub eval_interval: u64,
+    #[serde(default = "default_eval_episodes")]
+    pub eval_episodes: usize,
+    #[serde(default = "default_ten")]
+    pub checkpoint_interval: u64,
+    /// Warm start (weights only, fresh optimizer, counters at 0 — paper §4.1): a checkpoint
+    /// JSON, a stage directory (its `DONE` checkpoint), or in a manifest an experiment name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<String>,
+    /// Shorthand for the obstacle/bot counts and reward of a race type.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub race_type: Option<RaceType>,
+    #[serde(default)]
+    pub env: EnvConfig,
+    #[serde(default)]
+    pub ppo: PpoConfig,
+    #[serde(default)]
+    pub policy: PolicyConfig,
+}
+
+/// A list of stages with shared defaults.
+#[derive(Debug, Clone)]
+pub struct Manifest {
+    /// Where the run goes (relative paths: relative to the working directory).
+    pub out_dir: PathBuf,
+    /// Episodes per cell of the final evaluation.
+    pub final_eval_episodes: usize,
+    /// Seed of the final evaluation's obstacle and bot placement.
+    pub final_eval_seed: u64,
+    /// Step cap of a final-evaluation episode (100 000).
+    pub final_eval_max_steps: u64,
+    /// Stages in file order.
+    pub experiments: Vec<Experiment>,
+    /// The manifest's text, as read.
+    pub text: String,
+}
+
+/// Merges `over` into `base`: keys of `over` win; tables are merged recursively.
+pub fn merge_tables(base: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+fn parse_table(text: &str, file: &str) -> anyhow::Result<toml::Table> {
+    text.parse::<toml::Table>().map_err(|e| anyhow!("{file}: {e}"))
+}
+
+/// The `[env]` keys that override a `race_type` shorthand when given explicitly.
+const RACE_KEYS: &[(&str, &str)] = &[
+    ("number_of_obstacles", "NUMBER_OF_OBSTACLES"),
+    ("object_positions", "OBJECT_POSITIONS"),
+    ("number_of_bot_cars", "NUMBER_OF_BOT_CARS"),
+    ("reward_function", "reward_function"),
+];
+
+impl Experiment {
+    /// Builds an experiment from a (merged) TOML table; `file` and `what` name it in errors.
+    pub fn from_table(table: &toml::Table, file: &str, what: &str) -> anyhow::Result<Self> {
+        // Re-serialise so that toml's errors point at the offending line (which names the key).
+        let text = toml::to_string(table).map_err(|e| anyhow!("{file}: {what}: {e}"))?;
+        let mut exp: Experiment = toml::from_str(&text).map_err(|e| anyhow!("{file}: {what}: {e}"))?;
+        if let Some(rt) = exp.race_type {
+            let explicit = table.get("env").and_then(|v| v.as_table()).cloned().unwrap_or_default();
+            let user = exp.env.clone();
+            exp.env = exp.env.with_race_type(rt);
+            for (k, alias) in RACE_KEYS {
+                if explicit.contains_key(*k) || explicit.contains_key(*alias) {
+                    match *k {
+                        "number_of_obstacles" => exp.env.number_of_obstacles = user.number_of_obstacles,
+                        "object_positions" => exp.env.object_positions = user.object_positions.clone(),
+                        "number_of_bot_cars" => exp.env.number_of_bot_cars = user.number_of_bot_cars,
+                        _ => exp.env.reward_function = user.reward_function.clone(),
+                    }
+                }
+            }
+        }
+        exp.ppo.total_iterations = exp.iterations;
+        Ok(exp)
+    }
+
+    /// Reads a single-experiment TOML file (`racer train`).
+    pub fn from_file(path: &Path) -> anyhow::Result<Self> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading experiment config {file}"))?;
+        let table = parse_table(&text, &file)?;
+        let name = table.get("name").and_then(|v| v.as_str()).unwrap_or("?").to_string();
+        let exp = Self::from_table(&table, &file, &format!("experiment `{name}`"))?;
+        exp.validate(&file, true)?;
+        Ok(exp)
+    }
+
+    /// Checks every value that cannot work; errors name the file, the experiment, the key
+    /// and what was expected. `init_is_path`: `init_from` must be an existing file or stage
+    /// directory (single-experiment files; in a manifest names are resolved separately).
+    pub fn validate(&self, file: &str, init_is_path: bool) -> anyhow::Result<()> {
+        let name = &self.name;
+        let err = |key: &str, msg: String| anyhow!("{file}: experiment `{name}`: `{key}` {msg}");
+        if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+            return Err(err(
+                "name",
+                format!("= {name:?}: expected a non-empty name of letters, digits, '_' or '-'"),
+            ));
+        }
+        if self.iterations == 0 {
+            return Err(err("iterations", "= 0: expected at least 1".into()));
+        }
+        if self.num_envs == 0 {
+            return Err(err("num_envs", "= 0: expected at least 1".into()));
+        }
+        if self.threads == Some(0) {
+            return Err(err("threads", "= 0: expected at least 1 (or leave it out)".into()));
+        }
+        if self.eval_interval > 0 && self.eval_episodes == 0 {
+            return Err(err(
+                "eval_episodes",
+                "= 0: expected at least 1 when eval_interval > 0".into(),
+            ));
+        }
+        let p = &self.ppo;
+        let pos = |x: f64| x.is_finite() && x > 0.0;
+        if !pos(p.learning_rate) {
+            return Err(err(
+                "ppo.learning_rate",
+                format!(
+                    "= {}: expected a positive number (the paper uses 3e-4)",
+                    p.learning_rate
+                ),
+            ));
+        }
+        if !pos(p.adam_eps) {
+            return Err(err(
+                "ppo.adam_eps",
+                format!("= {}: expected a positive number", p.adam_eps),
+            ));
+        }
+        if !pos(p.clip_range) {
+            return Err(err(
+                "ppo.clip_range",
+                format!("= {}: expected a positive number (0.2)", p.clip_range),
+            ));
+        }
+        if !pos(p.max_grad_norm) {
+            return Err(err(
+                "ppo.max_grad_norm",
+                format!("= {}: expected a positive number (0.5)", p.max_grad_norm),
+            ));
+        }
+        for (k, v) in [("ppo.ent_coef", p.ent_coef), ("ppo.vf_coef", p.vf_coef)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(err(k, format!("= {v}: expected a number ≥ 0")));
+            }
+        }
+        for (k, v) in [("ppo.gamma", p.gamma), ("ppo.gae_lambda", p.gae_lambda)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(err(k, format!("= {v}: expected a number in [0, 1]")));
+            }
+        }
+        if p.epochs == 0 {
+            return Err(err("ppo.epochs", "= 0: expected at least 1".into()));
+        }
+        if p.rollout_steps == 0 || p.rollout_steps % self.num_envs != 0 {
+            return Err(err(
+                "ppo.rollout_steps",
+                format!(
+                    "= {}: expected a positive multiple of num_envs = {}",
+                    p.rollout_steps, self.num_envs
+                ),
+            ));
+        }
+        if p.minibatch_size == 0 || p.minibatch_size > p.rollout_steps {
+            return Err(err(
+                "ppo.minibatch_size",
+                format!(
+                    "= {}: expected 1 ..= ppo.rollout_steps = {}",
+                    p.minibatch_size, p.rollout_steps
+                ),
+            ));
+        }
+        if let Some(kl) = p.target_kl {
+            if !pos(kl) {
+                return Err(err("ppo.target_kl", format!("= {kl}: expected a positive number")));
+            }
+        }
+        self.env.validate().map_err(|e| match e {
+            ConfigError::Invalid { field, message } => err(&format!("env.{field}"), format!(": {message}")),
+            other => anyhow!("{file}: experiment `{name}`: [env]: {other}"),
+        })?;
+        // Building the env resolves the track (built-in name or waypoint file) and the sensors.
+        EnvShared::new(&self.env).map_err(|e| {
+            err(
+                "env.world_name",
+                format!(
+                    "= {:?}: {e} (expected a built-in track such as reInvent2019_wide, \
+                     reInvent2019_track, Vegas_track, or a .npy/.csv waypoint file)",
+                    self.env.world_name
+                ),
+            )
+        })?;
+        if init_is_path {
+            if let Some(init) = &self.init_from {
+                resolve_init_path(Path::new(init)).map_err(|e| err("init_from", format!("= {init:?}: {e:#}")))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The DeepRacer `model_metadata.json` fields stored in every checkpoint.
+    pub fn model_metadata(&self) -> serde_json::Value {
+        let sensor: Vec<&str> = self.env.sensor.iter().map(|s| s.name()).collect();
+        serde_json::json!({
+            "action_space": self.env.action_space,
+            "sensor": sensor,
+            "neural_network": "DEEP_CONVOLUTIONAL_NETWORK_SHALLOW",
+            "training_algorithm": "clipped_ppo",
+            "action_space_type": self.env.action_space.type_name(),
+            "version": "5",
+        })
+    }
+
+    /// The resolved experiment as TOML (the stage's `config.toml`).
+    pub fn to_toml(&self) -> anyhow::Result<String> {
+        toml::to_string(self).context("serialising the resolved experiment")
+    }
+}
+
+/// A checkpoint to warm-start from: a checkpoint JSON, or a stage directory (the checkpoint
+/// named in its `DONE`, else its latest checkpoint).
+pub fn resolve_init_path(p: &Path) -> anyhow::Result<PathBuf> {
+    if p.is_dir() {
+        let done = p.join("DONE");
+        if done.is_file() {
+            let text = std::fs::read_to_string(&done).with_context(|| format!("reading {}", done.display()))?;
+            return Ok(PathBuf::from(text.trim()));
+        }
+        return racer_rl::checkpoint::latest_in(&p.join("checkpoints"))?
+            .ok_or_else(|| anyhow!("{} has no DONE and no checkpoints/", p.display()));
+    }
+    if p.is_file() {
+        racer_rl::checkpoint::read_meta(p)?;
+        return Ok(p.to_path_buf());
+    }
+    bail!("no such checkpoint file or stage directory")
+}
+
+impl Manifest {
+    /// Reads and validates a manifest.
+    pub fn from_file(path: &Path) -> anyhow::Result<Self> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading manifest {file}"))?;
+        Self::from_str(&text, &file)
+    }
+
+    /// Parses and validates manifest text; `file` names it in errors.
+    pub fn from_str(text: &str, file: &str) -> anyhow::Result<Self> {
+        let top = parse_table(text, file)?;
+        for k in top.keys() {
+            if ![
+                "out_dir",
+                "final_eval_episodes",
+                "final_eval_seed",
+                "final_eval_max_steps",
+                "defaults",
+                "experiment",
+            ]
+            .contains(&k.as_str())
+            {
+                bail!(
+                    "{file}: unknown key `{k}`: expected out_dir, final_eval_episodes, final_eval_seed, \
+                     final_eval_max_steps, [defaults] or [[experiment]]"
+                );
+            }
+        }
+        let out_dir = match top.get("out_dir") {
+            Some(toml::Value::String(s)) if !s.is_empty() => PathBuf::from(s),
+            Some(v) => bail!("{file}: `out_dir` = {v}: expected a directory path string"),
+            None => bail!("{file}: `out_dir` is missing: expected a directory path string"),
+        };
+        let int = |k: &str, default: i64| -> anyhow::Result<i64> {
+            match top.get(k) {
+                None => Ok(default),
+                Some(toml::Value::Integer(i)) if *i >= 0 => Ok(*i),
+                Some(v) => bail!("{file}: `{k}` = {v}: expected an integer ≥ 0"),
+            }
+        };
+        let final_eval_episodes = int("final_eval_episodes", 20)? as usize;
+        if final_eval_episodes == 0 {
+            bail!("{file}: `final_eval_episodes` = 0: expected at least 1");
+        }
+        let final_eval_seed = int("final_eval_seed", 2_000_000)? as u64;
+        let final_eval_max_steps = int("final_eval_max_steps", 100_000)? as u64;
+        if final_eval_max_steps == 0 {
+            bail!("{file}: `final_eval_max_steps` = 0: expected at least 1");
+        }
+        let defaults = match top.get("defaults") {
+            None => toml::Table::new(),
+            Some(toml::Value::Table(t)) => t.clone(),
+            Some(v) => bail!("{file}: `defaults` = {v}: expected a table [defaults]"),
+        };
+        if defaults.contains_key("name") {
+            bail!("{file}: [defaults] `name`: expected no name in the defaults (each experiment has its own)");
+        }
+        let entries = match top.get("experiment") {
+            Some(toml::Value::Array(a)) if !a.is_empty() => a.clone(),
+            Some(_) => bail!("{file}: `experiment`: expected one or more [[experiment]] tables"),
+            None => bail!("{file}: no [[experiment]] tables: expected at least one"),
+        };
+        let mut experiments = Vec::new();
+        for (i, e) in entries.iter().enumerate() {
+            let toml::Value::Table(t) = e else {
+                bail!("{file}: experiment[{i}]: expected a table");
+            };
+            let name = match t.get("name") {
+                Some(toml::Value::String(s)) => s.clone(),
+                _ => bail!("{file}: experiment[{i}]: `name` is missing: expected a string"),
+            };
+            let mut merged = defaults.clone();
+            merge_tables(&mut merged, t);
+            let exp = Experiment::from_table(&merged, file, &format!("experiment `{name}`"))?;
+            exp.validate(file, false)?;
+            if experiments.iter().any(|x: &Experiment| x.name == exp.name) {
+                bail!("{file}: experiment `{name}`: `name` is used twice: expected unique names");
+            }
+            experiments.push(exp);
+        }
+        let m = Manifest {
+            out_dir,
+            final_eval_episodes,
+            final_eval_seed,
+            final_eval_max_steps,
+            experiments,
+            text: text.to_string(),
+        };
+        m.order().map_err(|e| anyhow!("{file}: {e}"))?;
+        // init_from that names no experiment must be a checkpoint path.
+        for e in &m.experiments {
+            if let Some(init) = &e.init_from {
+                if m.get(init).is_none() {
+                    resolve_init_path(Path::new(init)).map_err(|err| {
+                        let names: Vec<&str> = m.experiments.iter().map(|x| x.name.as_str()).collect();
+                        anyhow!(
+                            "{file}: experiment `{}`: `init_from` = {init:?}: names no experiment of this \
+                             manifest (expected one of {}) and is not a checkpoint ({err:#})",
+                            e.name,
+                            names.join(", ")
+                        )
+                    })?;
+                }
+            }
+        }
+        Ok(m)
+    }
+
+    /// The experiment called `name`.
+    pub fn get(&self, name: &str) -> Option<&Experiment> {
+        self.experiments.iter().find(|e| e.name == name)
+    }
+
+    /// The stage an experiment warm-starts from, when it is another experiment.
+    pub fn parent(&self, e: &Experiment) -> Option<&Experiment> {
+        e.init_from.as_deref().and_then(|n| self.get(n))
+    }
+
+    /// Stage indices in dependency order (parents first, otherwise file order); errors on
+    /// cycles.
+    pub fn order(&self) -> anyhow::Result<Vec<usize>> {
+        let idx: BTreeMap<&str, usize> = self
+            .experiments
+            .iter()
+            .enumerate()
+            .map(|(i, e)| (e.name.as_str(), i))
+            .collect();
+        let mut state = vec![0u8; self.experiments.len()]; // 0 new, 1 visiting, 2 done
+        let mut out = Vec::new();
+        fn visit(
+            i: usize,
+            m: &Manifest,
+            idx: &BTreeMap<&str, usize>,
+            state: &mut [u8],
+            out: &mut Vec<usize>,
+            path: &mut Vec<String>,
+        ) -> anyhow::Result<()> {
+            match state[i] {
+                2 => return Ok(()),
+                1 => {
+                    path.push(m.experiments[i].name.clone());
+                    bail!(
+                        "experiment `{}`: `init_from` forms a cycle ({}): expected a chain that starts \
+                         from an experiment without init_from",
+                        m.experiments[i].name,
+                        path.join(" -> ")
+                    );
+                }
+                _ => {}
+            }
+            state[i] = 1;
+            path.push(m.experiments[i].name.clone());
+            if let Some(&p) = m.experiments[i].init_from.as_deref().and_then(|n| idx.get(n)) {
+                visit(p, m, idx, state, out, path)?;
+            }
+            path.pop();
+            state[i] = 2;
+            out.push(i);
+            Ok(())
+        }
+        for i in 0..self.experiments.len() {
+            visit(i, self, &idx, &mut state, &mut out, &mut Vec::new())?;
+        }
+        Ok(out)
+    }
+
+    /// `--quick`: the same stages, shrunk to finish in minutes (documented in `racer pipeline
+    /// --help`): iterations ÷ 50 (at least 2), 4 envs, a 256-step rollout in minibatches of
+    /// 64, 80×60 cameras, evaluation every 2 iterations over 2 episodes, checkpoints every
+    /// 2 iterations, 5 final evaluation episodes per cell, and `out_dir` + `-quick`.
+    pub fn quick(mut self) -> Self {
+        for e in &mut self.experiments {
+            e.iterations = (e.iterations / 50).max(2);
+            e.ppo.total_iterations = e.iterations;
+            e.num_envs = 4;
+            e.ppo.rollout_steps = 256;
+            e.ppo.minibatch_size = 64;
+            e.env.camera.width = 80;
+            e.env.camera.height = 60;
+            e.eval_interval = 2;
+            e.eval_episodes = 2;
+            e.checkpoint_interval = 2;
+        }
+        self.final_eval_episodes = 5;
+        let mut name = self.out_dir.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+        name.push("-quick");
+        self.out_dir.set_file_name(name);
+        self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest(body: &str) -> anyhow::Result<Manifest> {
+        Manifest::from_str(body, "bad.toml")
+    }
+
+    const BASE: &str = r#"
+out_dir = "runs/x"
+[defaults]
+iterations = 2
+num_envs = 2
+env.sensor = ["LIDAR"]
+ppo.rollout_steps = 64
+ppo.minibatch_size = 32
+"#;
+
+    fn with(extra: &str) -> String {
+        format!("{BASE}\n{extra}")
+    }
+
+    #[track_caller]
+    fn expect_err(body: &str, needles: &[&str]) {
+        let e = format!("{:#}", manifest(body).expect_err("config should be rejected"));
+        for n in needles {
+            assert!(e.contains(n), "error {e:?} lacks {n:?}");
+        }
+    }
+
+    #[test]
+    fn shipped_configs_parse_and_validate() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        for f in ["paper.toml", "quick.toml"] {
+            let m = Manifest::from_file(&root.join(f)).unwrap_or_else(|e| panic!("{f}: {e:#}"));
+            assert_eq!(m.experiments.len(), 5, "{f}");
+            let names: Vec<_> = m
+                .order()
+                .unwrap()
+                .iter()
+                .map(|&i| m.experiments[i].name.clone())
+                .collect();
+            assert_eq!(
+                names,
+                ["tt_wide", "tt_track", "tt_vegas", "oa_part2", "h2b_part2"],
+                "{f}"
+            );
+        }
+        let m = Manifest::from_file(&root.join("paper.toml")).unwrap();
+        let g = |n: &str| m.get(n).unwrap();
+        assert_eq!(g("tt_wide").iterations, 200);
+        assert_eq!(g("tt_wide").init_from, None);
+        assert_eq!(g("tt_track").iterations, 100);
+        assert_eq!(g("tt_track").init_from.as_deref(), Some("tt_wide"));
+        assert_eq!(g("tt_track").env.world_name, "reInvent2019_track");
+        assert_eq!(g("tt_vegas").env.world_name, "Vegas_track");
+        assert_eq!(g("tt_vegas").init_from.as_deref(), Some("tt_track"));
+        for n in ["oa_part2", "h2b_part2"] {
+            assert_eq!(g(n).iterations, 150);
+            assert_eq!(g(n).init_from.as_deref(), Some("tt_vegas"));
+            assert_eq!(g(n).ppo.learning_rate, 1e-4);
+            assert_eq!(g(n).ppo.ent_coef, 0.02);
+            assert_eq!(g(n).env.world_name, "reInvent2019_wide");
+        }
+        assert_eq!(g("oa_part2").env.race_type(), RaceType::ObjectAvoidance);
+        assert_eq!(g("oa_part2").env.number_of_obstacles, 6);
+        assert_eq!(g("h2b_part2").env.race_type(), RaceType::HeadToBot);
+        assert_eq!(g("tt_wide").env.race_type(), RaceType::TimeTrial);
+        // Everything else is Table 3 / the simulator's defaults.
+        assert_eq!(g("tt_wide").ppo, PpoConfig::default());
+        assert_eq!(g("tt_wide").policy, PolicyConfig::default());
+        assert_eq!(
+            g("tt_track").ppo,
+            PpoConfig {
+                total_iterations: 100,
+                ..PpoConfig::default()
+            }
+        );
+        assert_eq!(g("tt_wide").env, EnvConfig::default());
+    }
+
+    #[test]
+    fn defaults_merge_recursively() {
+        let m = manifest(&with(
+            r#"
+[[experiment]]
+name = "a"
+env.world_name = "Vegas_track"
+ppo.learning_rate = 1e-3
+"#,
+        ))
+        .unwrap();
+        let a = &m.experiments[0];
+        assert_eq!(a.env.world_name, "Vegas_track");
+        assert_eq!(a.env.sensor, vec![racer_sim::config::Sensor::Lidar]);
+        assert_eq!(a.ppo.rollout_steps, 64);
+        assert_eq!(a.ppo.learning_rate, 1e-3);
+        assert_eq!(a.num_envs, 2);
+    }
+
+    #[test]
+    fn explicit_env_keys_win_over_race_type() {
+        let m = manifest(&with(
+            "[[experiment]]\nname = \"a\"\nrace_type = \"object_avoidance\"\nenv.number_of_obstacles = 3\n",
+        ))
+        .unwrap();
+        assert_eq!(m.experiments[0].env.number_of_obstacles, 3);
+        assert_eq!(m.experiments[0].env.reward_function, "object_avoidance");
+    }
+
+    #[test]
+    fn resolved_config_round_trips() {
+        let m = Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/paper.toml")).unwrap();
+        for e in &m.experiments {
+            let text = e.to_toml().unwrap();
+            let t = parse_table(&text, "x").unwrap();
+            let back = Experiment::from_table(&t, "x", "x").unwrap();
+            assert_eq!(&back, e);
+        }
+    }
+
+    #[test]
+    fn bad_configs_name_file_key_and_expectation() {
+        let one = |extra: &str| with(&format!("[[experiment]]\nname = \"a\"\n{extra}\n"));
+        expect_err(
+            &one("ppo.learning_rate = -0.1"),
+            &["bad.toml", "`a`", "ppo.learning_rate", "-0.1", "positive"],
+        );
+        expect_err(
+            &one("ppo.minibatch_size = 128"),
+            &["bad.toml", "ppo.minibatch_size", "128", "rollout_steps = 64"],
+        );
+        expect_err(
+            &one("env.world_name = \"Nowhere_track\""),
+            &["bad.toml", "env.world_name", "Nowhere_track", "built-in track"],
+        );
+        expect_err(&one("iterations = 0"), &["bad.toml", "`iterations`", "at least 1"]);
+        expect_err(
+            &one("init_from = \"ghost\""),
+            &["bad.toml", "init_from", "ghost", "expected one of a"],
+        );
+        expect_err(
+            &one("learning_rate = 1e-4"),
+            &["bad.toml", "unknown field `learning_rate`"],
+        );
+        expect_err(
+            &one("ppo.lr = 1e-4"),
+            &["bad.toml", "unknown field `lr`", "learning_rate"],
+        );
+        expect_err(&one("ppo.epochs = \"four\""), &["bad.toml", "epochs", "invalid type"]);
+        expect_err(
+            &one("race_type = \"drag_race\""),
+            &["bad.toml", "race_type", "drag_race"],
+        );
+        expect_err(
+            &one("ppo.rollout_steps = 63"),
+            &["ppo.rollout_steps", "multiple of num_envs = 2"],
+        );
+        expect_err(&one("env.start_position = 1.5"), &["env.start_position", "[0, 1)"]);
+        expect_err(&one("device = \"tpu\""), &["bad.toml", "device", "tpu"]);
+        expect_err(&one("ppo.gamma = 1.5"), &["ppo.gamma", "[0, 1]"]);
+        expect_err(
+            &with("[[experiment]]\nname = \"a\"\ninit_from = \"b\"\n[[experiment]]\nname = \"b\"\ninit_from = \"a\"\n"),
+            &["bad.toml", "cycle", "a -> b -> a"],
+        );
+        expect_err(
+            &with("[[experiment]]\nname = \"a\"\n[[experiment]]\nname = \"a\"\n"),
+            &["bad.toml", "used twice"],
+        );
+        expect_err(
+            &format!("bogus = 1\n{BASE}\n[[experiment]]\nname = \"a\"\n"),
+            &["bad.toml", "unknown key `bogus`"],
+        );
+        expect_err(
+            "[[experiment]]\nname = \"a\"\niterations = 1\n",
+            &["bad.toml", "`out_dir` is missing"],
+        );
+        expect_err(
+            &with("[[experiment]]\nname = \"a b\"\n"),
+            &["bad.toml", "`name`", "letters, digits"],
+        );
+    }
+}
