@@ -1,0 +1,192 @@
+//! End to end: a tiny two-stage manifest through `racer pipeline`, with a warm start, an
+//! interrupted-and-resumed run compared with an uninterrupted one, and the evaluation files.
+//! LiDAR-only, 2 envs, 64-step rollouts: about a minute in release on 2 cores.
+
+#[path = "../src/results.rs"]
+#[allow(dead_code)]
+mod results;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn manifest(out: &Path) -> String {
+    format!(
+        r#"
+out_dir = "{}"
+final_eval_episodes = 2
+final_eval_max_steps = 400
+[defaults]
+num_envs = 2
+threads = 1
+device = "cpu"
+eval_interval = 0
+checkpoint_interval = 2
+env.sensor = ["LIDAR"]
+ppo.rollout_steps = 64
+ppo.minibatch_size = 32
+[[experiment]]
+name = "first"
+iterations = 6
+[[experiment]]
+name = "second"
+iterations = 3
+init_from = "first"
+env.world_name = "reInvent2019_track"
+"#,
+        out.display()
+    )
+}
+
+fn setup(name: &str) -> (PathBuf, PathBuf) {
+    let root = std::env::temp_dir().join(format!("racer-pipeline-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let out = root.join("run");
+    let m = root.join("manifest.toml");
+    std::fs::write(&m, manifest(&out)).unwrap();
+    (m, out)
+}
+
+fn racer() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_racer"));
+    c.env("OMP_NUM_THREADS", "1");
+    c
+}
+
+fn run_ok(m: &Path) {
+    let out = racer().arg("pipeline").arg(m).output().unwrap();
+    assert!(
+        out.status.success(),
+        "racer pipeline failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+fn iterations_column(csv: &Path) -> Vec<u64> {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let i = header.iter().position(|c| *c == "time/iterations").unwrap();
+    assert!(header.contains(&"time/total_timesteps") && header.contains(&"time/wall_seconds"));
+    lines
+        .map(|l| l.split(',').nth(i).unwrap().parse::<f64>().unwrap() as u64)
+        .collect()
+}
+
+#[test]
+fn pipeline_end_to_end_with_warm_start_and_exact_resume() {
+    // Uninterrupted reference run.
+    let (ma, a) = setup("a");
+    run_ok(&ma);
+    for s in ["first", "second"] {
+        assert!(a.join(s).join("DONE").is_file());
+        assert!(a.join(s).join("config.toml").is_file());
+        assert!(a.join(s).join("progress.jsonl").is_file());
+    }
+    assert!(a.join("manifest.toml").is_file());
+    let done = std::fs::read_to_string(a.join("first/DONE")).unwrap();
+    assert!(done.trim().ends_with("iter_000006.json"), "{done}");
+    let ck = a.join("first/checkpoints");
+    for it in [2, 4, 6] {
+        for ext in ["json", "safetensors", "adam.safetensors"] {
+            assert!(ck.join(format!("iter_{it:06}.{ext}")).is_file(), "iter {it} {ext}");
+        }
+    }
+    let meta = json(&ck.join("iter_000006.json"));
+    assert_eq!(meta["iteration"], 6);
+    assert_eq!(meta["global_step"], 6 * 64);
+    assert_eq!(meta["model_metadata"]["training_algorithm"], "clipped_ppo");
+    assert_eq!(meta["model_metadata"]["version"], "5");
+    assert_eq!(meta["model_metadata"]["action_space_type"], "discrete");
+
+    // Warm start: iteration 0 with the first stage's final weights; counters restart.
+    let w0 = a.join("second/checkpoints/iter_000000");
+    let m0 = json(&w0.with_extension("json"));
+    assert_eq!(
+        (m0["iteration"].as_u64(), m0["global_step"].as_u64()),
+        (Some(0), Some(0))
+    );
+    assert_eq!(
+        std::fs::read(w0.with_extension("safetensors")).unwrap(),
+        std::fs::read(ck.join("iter_000006.safetensors")).unwrap(),
+        "warm-start weights differ from the first stage's final weights"
+    );
+    let m3 = json(&a.join("second/checkpoints/iter_000003.json"));
+    assert_eq!(m3["global_step"], 3 * 64);
+    assert_eq!(iterations_column(&a.join("second/progress.csv")), vec![1, 2, 3]);
+
+    // Evaluation files.
+    let r: results::EvalResults =
+        serde_json::from_str(&std::fs::read_to_string(a.join("eval/results.json")).unwrap()).unwrap();
+    assert_eq!(r.checkpoints.len(), 2);
+    for agent in ["first", "second"] {
+        for t in ["reInvent2019_wide", "reInvent2019_track", "Vegas_track"] {
+            let c = r
+                .cells
+                .iter()
+                .find(|c| c.agent == agent && c.track == t && c.scenario == "time_trial")
+                .unwrap_or_else(|| panic!("no cell {agent} {t}"));
+            assert_eq!(c.episodes.len(), 2);
+            assert!(c.progress.lo <= c.progress.mean && c.progress.mean <= c.progress.hi);
+        }
+    }
+    assert_eq!(r.cells.iter().filter(|c| c.native).count(), 2);
+    let md = std::fs::read_to_string(a.join("eval/results.md")).unwrap();
+    assert!(md.contains("| `first` |") && md.contains("Time-Trial"));
+
+    // Interrupted run: kill once the first stage has a checkpoint but no DONE, run again.
+    let (mb, b) = setup("b");
+    let mut child = racer()
+        .arg("pipeline")
+        .arg(&mb)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let first_ck = b.join("first/checkpoints/iter_000002.json");
+    let t0 = Instant::now();
+    while !first_ck.is_file() {
+        assert!(t0.elapsed() < Duration::from_secs(300), "no checkpoint appeared");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "pipeline ended before its first checkpoint"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(
+        !b.join("first/DONE").exists(),
+        "killed too late: the stage had finished"
+    );
+    let before = iterations_column(&b.join("first/progress.csv"));
+    assert!(!before.is_empty() && before.len() < 6, "{before:?}");
+    let out = racer().arg("pipeline").arg(&mb).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let log = String::from_utf8_lossy(&out.stdout);
+    assert!(log.contains("first: resuming from"), "{log}");
+    // Each iteration logged once, in order, across the two processes.
+    assert_eq!(iterations_column(&b.join("first/progress.csv")), vec![1, 2, 3, 4, 5, 6]);
+    // Resume is exact: the same final weights as the uninterrupted run, in both stages.
+    for f in [
+        "first/checkpoints/iter_000006.safetensors",
+        "second/checkpoints/iter_000003.safetensors",
+    ] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f} differs between the resumed and the uninterrupted run"
+        );
+    }
+    // Running a finished pipeline again skips every stage.
+    let out = racer().arg("pipeline").arg(&mb).arg("--no-eval").output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains("second: already done"));
+    let _ = std::fs::remove_dir_all(a.parent().unwrap());
+    let _ = std::fs::remove_dir_all(b.parent().unwrap());
+}
