@@ -2,7 +2,10 @@
 pub mod bench_learn;
 pub mod bench_sim;
 pub mod drive;
+pub mod eval;
+pub mod pipeline;
 pub mod probe;
+pub mod train;
 
 use anyhow::Context;
 use racer_sim::config::{EnvConfig, RaceType};
