@@ -3,7 +3,6 @@
 
 mod commands;
 mod pictures;
-#[allow(dead_code)] // read by the report and eval commands (in progress)
 mod results;
 
 use clap::{Parser, Subcommand};
@@ -28,6 +27,9 @@ enum Command {
     /// Measure simulator steps per second (time trial with cameras + LiDAR on one core and on
     /// all cores, object avoidance, head-to-bot, sensors off).
     BenchSim(commands::bench_sim::BenchSimArgs),
+    /// Draw the paper's figures (PNG + SVG) and write report.md (Table 6, training metrics)
+    /// from a run directory (`<stage>/progress.csv`, `eval/results.json`).
+    Report(commands::report::ReportArgs),
 }
 
 fn main() -> ExitCode {
@@ -36,6 +38,7 @@ fn main() -> ExitCode {
         Command::Drive(a) => commands::drive::run(a),
         Command::Probe(a) => commands::probe::run(a),
         Command::BenchSim(a) => commands::bench_sim::run(a),
+        Command::Report(a) => commands::report::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

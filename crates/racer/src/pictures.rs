@@ -8,6 +8,19 @@ use racer_sim::scene::{ObjectKind, SceneObject};
 use racer_sim::track::Track;
 use std::path::Path;
 
+/// DejaVu Sans (see assets/DejaVuSans-LICENSE.txt), embedded so that text in PNGs needs
+/// nothing from the system (plotters' `ab_glyph` font backend).
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// Registers the embedded font as plotters' `sans-serif` (once; later calls do nothing).
+pub fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let ok = plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT).is_ok();
+        debug_assert!(ok, "the embedded font parses");
+    });
+}
+
 /// Writes the camera image(s) the agent saw, side by side (left eye on the left), each
 /// enlarged `scale`× with nearest-neighbour so single pixels stay visible.
 pub fn write_camera_png(path: &Path, cfg: &CameraConfig, image: &[u8], scale: usize) -> anyhow::Result<()> {

@@ -2,6 +2,7 @@
 pub mod bench_sim;
 pub mod drive;
 pub mod probe;
+pub mod report;
 
 use anyhow::Context;
 use racer_sim::config::{EnvConfig, RaceType};
