@@ -30,6 +30,9 @@ enum Command {
     /// Draw the paper's figures (PNG + SVG) and write report.md (Table 6, training metrics)
     /// from a run directory (`<stage>/progress.csv`, `eval/results.json`).
     Report(commands::report::ReportArgs),
+    /// Film one deterministic evaluation episode of a checkpoint as an animated GIF: top-down
+    /// track with the car, its trail, obstacles and bots, and the camera images it saw.
+    Video(commands::video::VideoArgs),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +42,7 @@ fn main() -> ExitCode {
         Command::Probe(a) => commands::probe::run(a),
         Command::BenchSim(a) => commands::bench_sim::run(a),
         Command::Report(a) => commands::report::run(a),
+        Command::Video(a) => commands::video::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

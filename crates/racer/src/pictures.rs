@@ -1,9 +1,10 @@
 //! Pictures for people: camera frames and top-down views as PNG files.
 
 use anyhow::Context;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use racer_sim::camera::{CameraConfig, CameraKind};
-use racer_sim::geometry::Vec2;
+use racer_sim::geometry::{OrientedRect, Vec2};
 use racer_sim::scene::{ObjectKind, SceneObject};
 use racer_sim::track::Track;
 use std::path::Path;
@@ -21,10 +22,12 @@ pub fn register_font() {
     });
 }
 
-/// Writes the camera image(s) the agent saw, side by side (left eye on the left), each
-/// enlarged `scale`× with nearest-neighbour so single pixels stay visible.
-pub fn write_camera_png(path: &Path, cfg: &CameraConfig, image: &[u8], scale: usize) -> anyhow::Result<()> {
+/// The camera image(s) the agent saw as one RGB8 picture `(width, height, pixels)`, side by
+/// side (left eye on the left), each enlarged `scale`× with nearest-neighbour so single pixels
+/// stay visible.
+pub fn camera_rgb(cfg: &CameraConfig, image: &[u8], scale: usize) -> (usize, usize, Vec<u8>) {
     let (w, h) = (cfg.width, cfg.height);
+    let scale = scale.max(1);
     let plane = w * h;
     let (views, rgb) = match cfg.kind {
         CameraKind::Stereo => (2, false),
@@ -54,7 +57,13 @@ pub fn write_camera_png(path: &Path, cfg: &CameraConfig, image: &[u8], scale: us
             }
         }
     }
-    write_rgb_png(path, out_w, out_h, &buf)
+    (out_w, out_h, buf)
+}
+
+/// Writes the camera image(s) the agent saw as a PNG ([`camera_rgb`]).
+pub fn write_camera_png(path: &Path, cfg: &CameraConfig, image: &[u8], scale: usize) -> anyhow::Result<()> {
+    let (w, h, buf) = camera_rgb(cfg, image, scale);
+    write_rgb_png(path, w, h, &buf)
 }
 
 /// Writes an RGB8 buffer as PNG.
@@ -72,60 +81,146 @@ pub fn write_rgb_png(path: &Path, w: usize, h: usize, rgb: &[u8]) -> anyhow::Res
     Ok(())
 }
 
-/// A top-down view of the track with a trajectory (model points) and objects.
-pub fn write_topdown_png(path: &Path, track: &Track, trail: &[Vec2], objects: &[SceneObject]) -> anyhow::Result<()> {
-    let (lo, hi) = track.bounds();
-    let margin = 0.4;
-    let (x0, x1, y0, y1) = (lo.x - margin, hi.x + margin, lo.y - margin, hi.y + margin);
-    let px_per_m = 110.0;
-    let w = ((x1 - x0) * px_per_m) as u32;
-    let h = ((y1 - y0) * px_per_m) as u32;
-    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
-    let floor = RGBColor(120, 170, 110);
-    root.fill(&floor).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let to_px = |p: Vec2| -> (i32, i32) { (((p.x - x0) * px_per_m) as i32, ((y1 - p.y) * px_per_m) as i32) };
-    let poly = |pts: &[Vec2]| -> Vec<(i32, i32)> { pts.iter().map(|p| to_px(*p)).collect() };
-    fn draw<E: std::error::Error + Send + Sync>(r: Result<(), DrawingAreaErrorKind<E>>) -> anyhow::Result<()> {
-        r.map_err(|e| anyhow::anyhow!("drawing the top-down view: {e}"))
+/// Where a top-down view puts the world: a window of the plane mapped to pixels.
+#[derive(Debug, Clone, Copy)]
+pub struct TopDownView {
+    x0: f64,
+    y1: f64,
+    px_per_m: f64,
+    /// Image size in pixels.
+    pub width: u32,
+    pub height: u32,
+}
+
+impl TopDownView {
+    /// The track's bounds with a 0.4 m margin at `px_per_m` pixels per metre.
+    pub fn at_scale(track: &Track, px_per_m: f64) -> Self {
+        let (lo, hi) = track.bounds();
+        let margin = 0.4;
+        let (x0, x1, y0, y1) = (lo.x - margin, hi.x + margin, lo.y - margin, hi.y + margin);
+        TopDownView {
+            x0,
+            y1,
+            px_per_m,
+            width: ((x1 - x0) * px_per_m).max(1.0) as u32,
+            height: ((y1 - y0) * px_per_m).max(1.0) as u32,
+        }
     }
-    draw(root.draw(&Polygon::new(
-        poly(track.outer_border().ring()),
+
+    /// The scale at which the view is `width` pixels wide and at most `max_height` tall.
+    pub fn fit(track: &Track, width: u32, max_height: u32) -> Self {
+        let (lo, hi) = track.bounds();
+        let (w_m, h_m) = (hi.x - lo.x + 0.8, hi.y - lo.y + 0.8);
+        let s = (width as f64 / w_m).min(max_height as f64 / h_m);
+        Self::at_scale(track, s)
+    }
+
+    /// Pixel of a world point (y up in the world, down in the image).
+    pub fn pixel(&self, p: Vec2) -> (i32, i32) {
+        (
+            ((p.x - self.x0) * self.px_per_m) as i32,
+            ((self.y1 - p.y) * self.px_per_m) as i32,
+        )
+    }
+
+    fn poly(&self, pts: &[Vec2]) -> Vec<(i32, i32)> {
+        pts.iter().map(|p| self.pixel(*p)).collect()
+    }
+
+    /// Line width in pixels for `w` at the reference scale of 110 px/m (at least 1).
+    fn stroke(&self, w: f64) -> u32 {
+        (w * self.px_per_m / 110.0).round().max(1.0) as u32
+    }
+}
+
+fn draw_err<E: std::error::Error + Send + Sync>(r: Result<(), DrawingAreaErrorKind<E>>) -> anyhow::Result<()> {
+    r.map_err(|e| anyhow::anyhow!("drawing the top-down view: {e}"))
+}
+
+/// Draws the static track: floor, road, borders, dashed centre line, start line and
+/// direction arrow.
+pub fn draw_track<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    view: &TopDownView,
+    track: &Track,
+) -> anyhow::Result<()> {
+    let floor = RGBColor(120, 170, 110);
+    draw_err(root.fill(&floor))?;
+    draw_err(root.draw(&Polygon::new(
+        view.poly(track.outer_border().ring()),
         RGBColor(70, 70, 75).filled(),
     )))?;
-    draw(root.draw(&Polygon::new(poly(track.inner_border().ring()), floor.filled())))?;
+    draw_err(root.draw(&Polygon::new(view.poly(track.inner_border().ring()), floor.filled())))?;
     for line in [track.outer_border(), track.inner_border()] {
-        draw(root.draw(&PathElement::new(poly(line.points()), WHITE.stroke_width(3))))?;
+        draw_err(root.draw(&PathElement::new(
+            view.poly(line.points()),
+            WHITE.stroke_width(view.stroke(3.0)),
+        )))?;
     }
     // Dashed centre line: 0.3 m on, 0.3 m off.
     let c = track.center();
     let mut s = 0.0;
     while s < c.length() {
-        let seg: Vec<(i32, i32)> = (0..=6).map(|k| to_px(c.point_at(s + 0.05 * k as f64))).collect();
-        draw(root.draw(&PathElement::new(seg, RGBColor(240, 210, 60).stroke_width(2))))?;
+        let seg: Vec<(i32, i32)> = (0..=6).map(|k| view.pixel(c.point_at(s + 0.05 * k as f64))).collect();
+        draw_err(root.draw(&PathElement::new(
+            seg,
+            RGBColor(240, 210, 60).stroke_width(view.stroke(2.0)),
+        )))?;
         s += 0.6;
     }
     // Start line and direction arrow.
     let p0 = c.point_at(0.0);
     let d0 = c.direction_at(0.0);
     let n0 = d0.perp() * (0.5 * track.locate(p0).track_width);
-    draw(root.draw(&PathElement::new(
-        vec![to_px(p0 + n0), to_px(p0 - n0)],
-        RED.stroke_width(3),
-    )))?;
-    draw(root.draw(&PathElement::new(
-        vec![to_px(p0), to_px(p0 + d0 * 0.5)],
-        RED.stroke_width(3),
-    )))?;
+    let red = RED.stroke_width(view.stroke(3.0));
+    draw_err(root.draw(&PathElement::new(vec![view.pixel(p0 + n0), view.pixel(p0 - n0)], red)))?;
+    draw_err(root.draw(&PathElement::new(vec![view.pixel(p0), view.pixel(p0 + d0 * 0.5)], red)))?;
+    Ok(())
+}
+
+/// Draws what moves over the track: objects (boxes orange, bots blue), the trail (magenta)
+/// and the car (an oriented red rectangle with a white nose mark), when given.
+pub fn draw_scene<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    view: &TopDownView,
+    trail: &[Vec2],
+    objects: &[SceneObject],
+    car: Option<&OrientedRect>,
+) -> anyhow::Result<()> {
     for o in objects {
         let color = match o.kind {
             ObjectKind::Box => RGBColor(240, 140, 40),
             ObjectKind::BotCar => RGBColor(40, 80, 200),
         };
-        draw(root.draw(&Polygon::new(poly(&o.footprint().corners()), color.filled())))?;
+        draw_err(root.draw(&Polygon::new(view.poly(&o.footprint().corners()), color.filled())))?;
     }
     if trail.len() > 1 {
-        draw(root.draw(&PathElement::new(poly(trail), RGBColor(230, 30, 200).stroke_width(2))))?;
+        draw_err(root.draw(&PathElement::new(
+            view.poly(trail),
+            RGBColor(230, 30, 200).stroke_width(view.stroke(2.0)),
+        )))?;
     }
+    if let Some(rect) = car {
+        let corners = rect.corners();
+        draw_err(root.draw(&Polygon::new(view.poly(&corners), RGBColor(220, 20, 30).filled())))?;
+        let mut outline = view.poly(&corners);
+        outline.push(outline[0]);
+        draw_err(root.draw(&PathElement::new(outline, BLACK.stroke_width(1))))?;
+        // Nose: the front edge (corners 0 and 3 are the front ones).
+        draw_err(root.draw(&PathElement::new(
+            vec![view.pixel(corners[0]), view.pixel(corners[3])],
+            WHITE.stroke_width(view.stroke(3.0)),
+        )))?;
+    }
+    Ok(())
+}
+
+/// A top-down view of the track with a trajectory (model points) and objects, as a PNG.
+pub fn write_topdown_png(path: &Path, track: &Track, trail: &[Vec2], objects: &[SceneObject]) -> anyhow::Result<()> {
+    let view = TopDownView::at_scale(track, 110.0);
+    let root = BitMapBackend::new(path, (view.width, view.height)).into_drawing_area();
+    draw_track(&root, &view, track)?;
+    draw_scene(&root, &view, trail, objects, None)?;
     root.present()
         .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
     Ok(())

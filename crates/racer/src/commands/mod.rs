@@ -3,6 +3,7 @@ pub mod bench_sim;
 pub mod drive;
 pub mod probe;
 pub mod report;
+pub mod video;
 
 use anyhow::Context;
 use racer_sim::config::{EnvConfig, RaceType};
