@@ -336,14 +336,6 @@ fn dynamics_figure(
 fn figure3(results: &EvalResults) -> Figure {
     let cells = table::ordered_cells(results);
     let agents = table::agents(results);
-    // A non-native cell in a race type the agent also has a native cell in is a transfer to
-    // another track; in another race type it is the no-adaptation baseline.
-    let native_scenario = |c: &crate::results::EvalCell| {
-        results
-            .cells
-            .iter()
-            .any(|d| d.agent == c.agent && d.scenario == c.scenario && d.native)
-    };
     let boxes = |lap: bool| -> Vec<BoxCell> {
         cells
             .iter()
@@ -353,12 +345,10 @@ fn figure3(results: &EvalResults) -> Figure {
                     format!(
                         "{}{}",
                         table::scenario_abbrev(&c.scenario),
-                        if c.native {
-                            ""
-                        } else if native_scenario(c) {
-                            " (transfer)"
-                        } else {
-                            " (baseline)"
+                        match table::cell_role(results, c) {
+                            "native" => "",
+                            "transfer" => " (transfer)",
+                            _ => " (baseline)",
                         }
                     ),
                     c.track.clone(),
@@ -515,8 +505,9 @@ pub fn write_report_to(run_dir: &Path, out: &Path) -> anyhow::Result<PathBuf> {
             md.push_str(
                 "\"Compl.\": fraction of evaluation episodes reaching 100 % progress; \"Prog.\": mean progress; \
                  \"Lap\": mean lap time over completed episodes (simulated seconds). 95 % bootstrap confidence \
-                 intervals in brackets. \"—\": not evaluated; \"n/a\": no episode completed a lap. A non-native \
-                 column of an agent is a transfer (no-adaptation baseline) cell.\n\n",
+                 intervals in brackets. \"—\": not evaluated; \"n/a\": no episode completed a lap. An agent's cells \
+                 outside its native race type are the no-adaptation baseline (paper §5.2); where an agent was \
+                 evaluated on several tracks, the table shows its native track.\n\n",
             );
             md.push_str(&table::render_table6(r));
             md.push_str("\n### Time-trial agents per track\n\n");

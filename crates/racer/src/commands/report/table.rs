@@ -80,6 +80,22 @@ pub fn table_cell<'a>(results: &'a EvalResults, agent: &str, scenario: &str) -> 
     Some((pick, cands.len() > 1))
 }
 
+/// What a cell is to its agent: `native` (its own race type and track), `transfer` (its own
+/// race type on another track) or `baseline` (another race type: the no-adaptation baseline).
+pub fn cell_role(results: &EvalResults, c: &EvalCell) -> &'static str {
+    if c.native {
+        "native"
+    } else if results
+        .cells
+        .iter()
+        .any(|d| d.agent == c.agent && d.scenario == c.scenario && d.native)
+    {
+        "transfer"
+    } else {
+        "baseline"
+    }
+}
+
 /// Completion rate with its CI: `0.50 [0.00, 1.00]`.
 pub fn fmt_completion(c: &EvalCell) -> String {
     let e = c.completion_rate;
@@ -178,7 +194,7 @@ pub fn render_per_track(results: &EvalResults) -> String {
 /// Every cell: episodes, criterion, how episodes ended, mean steps and return.
 pub fn render_details(results: &EvalResults) -> String {
     let mut t = String::from(
-        "| Agent | Race type | Track | Native | n | Criterion | Episode ends | Mean steps | Mean return |\n\
+        "| Agent | Race type | Track | Role | n | Criterion | Episode ends | Mean steps | Mean return |\n\
          |---|---|---|---|---:|---|---|---:|---:|\n",
     );
     for c in ordered_cells(results) {
@@ -203,7 +219,7 @@ pub fn render_details(results: &EvalResults) -> String {
             c.agent,
             scenario_title(&c.scenario),
             c.track,
-            if c.native { "yes" } else { "no (baseline)" },
+            cell_role(results, c),
             c.episodes.len(),
             if c.criterion_met { "met" } else { "not met" },
             if ends.is_empty() { "—".into() } else { ends },
@@ -315,5 +331,13 @@ pub(crate) mod tests {
         assert!(per.contains("| `tt_wide` | `reInvent2019_track` | 1 | 0.00"), "{per}");
         let d = render_details(&r);
         assert!(d.contains("lap_complete ×1"), "{d}");
+        assert!(
+            d.contains("| `tt_wide` | Time-Trial | `reInvent2019_track` | transfer |"),
+            "{d}"
+        );
+        assert!(
+            d.contains("| `oa_part2` | Object-Avoidance | `reInvent2019_wide` | native |"),
+            "{d}"
+        );
     }
 }
