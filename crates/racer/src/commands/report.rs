@@ -224,7 +224,10 @@ fn figure1(run_dir: &Path, stages: &[Stage], others: &[String], missing: &mut Ve
             None => vec![],
         }
     };
-    let no_wide = "no tt_wide/progress.csv".to_string();
+    let why = |col: &str| match wide {
+        Some(_) => format!("no {col} values in tt_wide/progress.csv"),
+        None => "no tt_wide/progress.csv".to_string(),
+    };
     let reward = wide_line("rollout/ep_rew_mean", missing);
     let kl = wide_line("train/approx_kl", missing);
     Some(Figure {
@@ -252,7 +255,7 @@ fn figure1(run_dir: &Path, stages: &[Stage], others: &[String], missing: &mut Ve
                 marks: vec![],
                 y_range: YRange::Auto,
                 legend: SeriesLabelPosition::LowerRight,
-                empty: no_wide.clone(),
+                empty: why("rollout/ep_rew_mean"),
             }),
             Panel::Line(LinePanel {
                 title: "(c) approx. KL divergence (tt_wide)".into(),
@@ -263,7 +266,7 @@ fn figure1(run_dir: &Path, stages: &[Stage], others: &[String], missing: &mut Ve
                 marks: vec![],
                 y_range: YRange::AtLeast(0.0, 0.06),
                 legend: SeriesLabelPosition::UpperRight,
-                empty: no_wide,
+                empty: why("train/approx_kl"),
             }),
         ],
     })
@@ -468,7 +471,14 @@ pub fn write_report_to(run_dir: &Path, out: &Path) -> anyhow::Result<PathBuf> {
     let stages = load_stages(run_dir, &mut missing)?;
     let results_path = run_dir.join("eval").join("results.json");
     let results = if results_path.is_file() {
-        Some(read_results(&results_path)?)
+        let r = read_results(&results_path)?;
+        if r.cells.is_empty() {
+            missing.push(format!(
+                "`{}` has no cells: the results tables and Figure 3 are empty.",
+                rel(run_dir, &results_path)
+            ));
+        }
+        Some(r)
     } else {
         missing.push(format!(
             "`{}` not found: no results tables and no Figure 3.",

@@ -263,10 +263,15 @@ fn draw_line_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &LinePa
         return draw_empty(area, &p.title, &p.empty);
     }
     let (mut x0, mut x1) = xs().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+    // Steps and iterations count from 0; a 2 % margin keeps end markers inside the frame.
+    if x0 > 0.0 {
+        x0 = 0.0;
+    }
     if x1 - x0 < 1e-12 {
         x0 -= 1.0;
         x1 += 1.0;
     }
+    x1 += 0.02 * (x1 - x0);
     let (y0, y1) = y_bounds(
         p.lines.iter().flat_map(|l| l.points.iter().map(|q| q.1)),
         &p.rules,
