@@ -421,7 +421,12 @@ mod tests {
 
     /// A small-camera env and an untrained policy checkpoint for it.
     fn tiny_checkpoint(dir: &Path) -> (EnvConfig, PathBuf) {
-        let env = EnvConfig::from_toml_str("[camera]\nwidth = 60\nheight = 40\n", "tiny.toml").unwrap();
+        checkpoint_for(dir, "[camera]\nwidth = 60\nheight = 40\n")
+    }
+
+    /// An untrained policy checkpoint for the env of `toml`.
+    fn checkpoint_for(dir: &Path, toml: &str) -> (EnvConfig, PathBuf) {
+        let env = EnvConfig::from_toml_str(toml, "tiny.toml").unwrap();
         let shared = EnvShared::new(&env).unwrap();
         let cfg = TrainerConfig {
             ppo: PpoConfig::default(),
@@ -491,6 +496,33 @@ mod tests {
             }
             eprintln!("frames in {}", dir.display());
         } else {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
+
+    #[test]
+    fn rgb_camera_lidar_only_and_bots() {
+        for (name, toml, race, camera_rows) in [
+            (
+                "rgb",
+                "sensor = [\"FRONT_FACING_CAMERA\"]\n[camera]\nwidth = 60\nheight = 40\n",
+                RaceType::HeadToBot,
+                80,
+            ),
+            ("lidar", "sensor = [\"LIDAR\"]\n", RaceType::ObjectAvoidance, 0),
+        ] {
+            let dir = tmp(name);
+            let (env, ckpt) = checkpoint_for(&dir, toml);
+            let out = dir.join("v.gif");
+            let mut o = options(env.with_race_type(race), ckpt, out.clone());
+            o.max_steps = 3;
+            let s = write_video(&o).unwrap();
+            let (w, h, n, _) = decode(&out);
+            assert_eq!(n, s.frames, "{name}");
+            assert_eq!(w, 320, "{name}");
+            let top = TEXT_H + if camera_rows > 0 { camera_rows + GAP } else { 0 };
+            let view = TopDownView::fit(EnvShared::new(&o.env).unwrap().track(false), 320, 320);
+            assert_eq!(h as u32, top + view.height, "{name}");
             let _ = std::fs::remove_dir_all(dir);
         }
     }
