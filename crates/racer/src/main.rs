@@ -43,6 +43,12 @@ enum Command {
     /// Evaluate a checkpoint on one track and race type (deterministic policy, N spread
     /// starts, bootstrap 95 % intervals); writes results.json and results.md.
     Eval(commands::eval::EvalArgs),
+    /// Draw the paper's figures (PNG + SVG) and write report.md (Table 6, training metrics)
+    /// from a run directory (`<stage>/progress.csv`, `eval/results.json`).
+    Report(commands::report::ReportArgs),
+    /// Film one deterministic evaluation episode of a checkpoint as an animated GIF: top-down
+    /// track with the car, its trail, obstacles and bots, and the camera images it saw.
+    Video(commands::video::VideoArgs),
 }
 
 fn main() -> ExitCode {
@@ -55,6 +61,8 @@ fn main() -> ExitCode {
         Command::Train(a) => commands::train::run(a),
         Command::Pipeline(a) => commands::pipeline::run(a),
         Command::Eval(a) => commands::eval::run(a),
+        Command::Report(a) => commands::report::run(a),
+        Command::Video(a) => commands::video::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

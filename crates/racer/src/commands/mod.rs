@@ -5,7 +5,9 @@ pub mod drive;
 pub mod eval;
 pub mod pipeline;
 pub mod probe;
+pub mod report;
 pub mod train;
+pub mod video;
 
 use anyhow::Context;
 use racer_sim::config::{EnvConfig, RaceType};

@@ -119,8 +119,8 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
         write_results(&dir, &results)?;
         println!("wrote {}/results.json and results.md", dir.display());
     }
-    // REPORT HOOK: once `racer report` is merged, write the report here:
-    // crate::commands::report::write_report(&out)?;
+    let report = crate::commands::report::write_report(&out).context("writing the report")?;
+    println!("wrote {}", report.display());
     Ok(())
 }
 
