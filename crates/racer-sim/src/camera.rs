@@ -174,22 +174,133 @@ const LEVELS: usize = 8;
 /// Level-0 texels are the average of SUPERSAMPLE² exact samples (anti-aliased edges).
 const SUPERSAMPLE: usize = 3;
 
-/// A top-down mip pyramid of the track, in the output colour space (`C` = 1: luma; 3: RGB,
-/// stored with a stride of 4 bytes per texel).
+/// A top-down mip pyramid of the track, in the output colour space, ready for bilinear taps.
 struct FloorTexture {
-    /// World position of level 0's texel (0, 0) corner.
+    /// World position of level 0's texel (0, 0) corner (before padding).
     origin: Vec2,
     /// Level-0 texel size (m).
     texel: f64,
-    levels: [MipLevel; LEVELS],
-    /// Colour outside the texture (the floor), per channel.
-    outside: [f32; 3],
+    levels: [TexLevel; LEVELS],
 }
 
+/// One level of the pyramid as built (no padding): `C` = 1 luma byte per texel, or RGB with a
+/// stride of 4 bytes.
 struct MipLevel {
     width: usize,
     height: usize,
     data: Vec<u8>,
+}
+
+/// Floor-coloured texels added on every side of a level, so a tap outside the texture is a
+/// clamp (onto pure floor), not a branch.
+const PAD: i32 = 2;
+
+/// One level, padded by [`PAD`] floor texels, as `u32` texels: for luma, texel (i, j) packs
+/// the 2×2 block (i, j), (i+1, j), (i, j+1), (i+1, j+1) in bytes 0..4, so a bilinear tap is
+/// one load; for RGB it holds R, G, B, 0 of texel (i, j) alone.
+struct TexLevel {
+    /// Padded width (the row stride in texels).
+    width: usize,
+    texels: Vec<u32>,
+    /// Tap blocks' top-left texels (unpadded coordinates) are clamped to [−PAD, max]: a block
+    /// clamped there is all floor, which is the colour outside the texture.
+    max_i: i32,
+    max_j: i32,
+}
+
+impl TexLevel {
+    fn new(lv: &MipLevel, rgb: bool, outside: [u8; 3]) -> Self {
+        let pad = PAD as usize;
+        let (w, h) = (lv.width + 2 * pad, lv.height + 2 * pad);
+        let stride = if rgb { 4 } else { 1 };
+        // The padded level, texel by texel (R, G, B, 0 or luma in byte 0).
+        let fill = u32::from_le_bytes([outside[0], outside[1], outside[2], 0]);
+        let mut texel = vec![fill; w * h];
+        for j in 0..lv.height {
+            for i in 0..lv.width {
+                let t = (j * lv.width + i) * stride;
+                let mut b = [0u8; 4];
+                b[..stride.min(3)].copy_from_slice(&lv.data[t..t + stride.min(3)]);
+                texel[(j + pad) * w + i + pad] = u32::from_le_bytes(b);
+            }
+        }
+        let texels = if rgb {
+            texel
+        } else {
+            let mut quads = vec![0u32; w * h];
+            for j in 0..h - 1 {
+                for i in 0..w - 1 {
+                    let at = |x: usize, y: usize| (texel[y * w + x] & 0xff) as u8;
+                    quads[j * w + i] = u32::from_le_bytes([at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1)]);
+                }
+            }
+            quads
+        };
+        TexLevel {
+            width: w,
+            texels,
+            max_i: (lv.width + pad - 2) as i32,
+            max_j: (lv.height + pad - 2) as i32,
+        }
+    }
+
+    /// The texel index of the 2×2 block of a bilinear tap at (`u`, `v`) (texel units of
+    /// this level, from unpadded texel (0, 0)'s centre) and the tap's weights.
+    #[inline(always)]
+    fn locate(&self, u: f32, v: f32) -> (usize, f32, f32) {
+        // floor(u) without `f32::floor` (a libm call on baseline x86-64) or a saturating
+        // cast: round(u − 0.5) by the 1.5·2²³ trick. At exact ties it may give u − 1 with a
+        // weight of 1, the same value. Anything beyond 2²² (e.g. far away) gives some
+        // integer, which the clamp puts in the padding.
+        let (iu, iv) = (round_to_int(u - 0.5), round_to_int(v - 0.5));
+        let (fu, fv) = (u - iu as f32, v - iv as f32);
+        let i = (iu.max(-PAD).min(self.max_i) + PAD) as usize;
+        let j = (iv.max(-PAD).min(self.max_j) + PAD) as usize;
+        (j * self.width + i, fu, fv)
+    }
+
+    /// A luma tap.
+    #[inline(always)]
+    fn tap_luma(&self, u: f32, v: f32) -> f32 {
+        let (at, fu, fv) = self.locate(u, v);
+        let q = self.texels[at];
+        let [a, b, c, d] = q.to_le_bytes().map(|x| x as f32);
+        bilinear(a, b, c, d, fu, fv)
+    }
+
+    /// An RGB tap.
+    #[inline(always)]
+    fn tap_rgb(&self, u: f32, v: f32) -> [f32; 3] {
+        let (at, fu, fv) = self.locate(u, v);
+        let w = self.width;
+        let (p, q, r, s) = (
+            self.texels[at].to_le_bytes(),
+            self.texels[at + 1].to_le_bytes(),
+            self.texels[at + w].to_le_bytes(),
+            self.texels[at + w + 1].to_le_bytes(),
+        );
+        [0, 1, 2].map(|k| bilinear(p[k] as f32, q[k] as f32, r[k] as f32, s[k] as f32, fu, fv))
+    }
+}
+
+/// Bilinear blend of a 2×2 block (a b / c d) at fractions (`fu`, `fv`).
+#[inline(always)]
+fn bilinear(a: f32, b: f32, c: f32, d: f32, fu: f32, fv: f32) -> f32 {
+    let top = a + (b - a) * fu;
+    let bot = c + (d - c) * fu;
+    top + (bot - top) * fv
+}
+
+/// A shade in [0, 255] to a byte, rounding to nearest without a saturating cast.
+#[inline(always)]
+fn to_byte(x: f32) -> u8 {
+    round_to_int(x) as u8
+}
+
+/// The mean of two taps, to a byte.
+#[inline(always)]
+fn pair_to_byte(x: f32, y: f32) -> u8 {
+    to_byte(0.5 * (x + y))
 }
 
 /// Texel classes of the exact top-down map.
@@ -274,54 +385,16 @@ impl FloorTexture {
                 data,
             });
         }
-        let out = colour(CLASS_FLOOR);
-        let Ok(levels) = <[MipLevel; LEVELS]>::try_from(levels) else {
+        let out = colour(CLASS_FLOOR).map(|x| x as u8);
+        let levels: Vec<TexLevel> = levels.iter().map(|lv| TexLevel::new(lv, rgb, out)).collect();
+        let Ok(levels) = <[TexLevel; LEVELS]>::try_from(levels) else {
             unreachable!("the loop above builds exactly LEVELS levels")
         };
         FloorTexture {
             origin: lo,
             texel,
             levels,
-            outside: [out[0] as f32, out[1] as f32, out[2] as f32],
         }
-    }
-
-    /// Bilinear sample of `lv` at (`u`, `v`) in that level's texel units, measured from
-    /// texel (0, 0)'s centre; `C` channels.
-    #[inline(always)]
-    fn sample<const C: usize>(&self, lv: &MipLevel, u: f32, v: f32) -> [f32; C] {
-        let mut res = [0.0f32; C];
-        // floor(u) without `f32::floor` (a libm call on baseline x86-64) or a saturating
-        // cast: round(u − 0.5) by the 1.5·2²³ trick. At exact ties it may give u − 1 with a
-        // weight of 1, the same value. Negative results wrap to huge unsigned ones and fail
-        // the range check (so does anything beyond 2²², e.g. NaN or far away).
-        let (iu, iv) = (
-            round_to_int(u - 0.5) as u32 as usize,
-            round_to_int(v - 0.5) as u32 as usize,
-        );
-        if iu + 1 >= lv.width || iv + 1 >= lv.height {
-            res.copy_from_slice(&self.outside[..C]);
-            return res;
-        }
-        let fu = u - iu as f32;
-        let fv = v - iv as f32;
-        let stride = if C == 1 { 1 } else { 4 };
-        let i0 = (iv * lv.width + iu) * stride;
-        let i1 = i0 + lv.width * stride;
-        let (Some(row0), Some(row1)) = (lv.data.get(i0..i0 + 2 * stride), lv.data.get(i1..i1 + 2 * stride)) else {
-            res.copy_from_slice(&self.outside[..C]);
-            return res;
-        };
-        for k in 0..C {
-            let a = row0[k] as f32;
-            let b = row0[stride + k] as f32;
-            let c = row1[k] as f32;
-            let d = row1[stride + k] as f32;
-            let top = a + (b - a) * fu;
-            let bot = c + (d - c) * fu;
-            res[k] = top + (bot - top) * fv;
-        }
-        res
     }
 }
 
@@ -555,14 +628,29 @@ pub struct CameraRenderer {
     cfg: CameraConfig,
     cam: Pinhole,
     texture: FloorTexture,
-    /// One per pixel, row-major.
+    /// One per pixel, row-major (what `runs` and `taps` are made of; the tests read it).
+    #[cfg(test)]
     rays: Vec<FloorRay>,
+    /// The floor pixels (all pixels after the sky rows) as runs of one level and tap count.
+    runs: Vec<FloorRun>,
+    /// Per pixel: the car-frame taps of `rays` (texels of their level), (x0, y0, x1, y1).
+    taps: Vec<[f32; 4]>,
     /// Leading rows that see no floor at all.
     sky_rows: usize,
     /// The sky shade in the output colour space.
     sky: [f32; 3],
     /// Object face colours in the output colour space: [kind][face] (kind 0 = box, 1 = bot).
     faces: [[[u8; 3]; 3]; 2],
+}
+
+/// Consecutive floor pixels (row-major indices `start..start + len`) whose rays share a
+/// mip level and tap count.
+#[derive(Debug, Clone, Copy)]
+struct FloorRun {
+    start: usize,
+    len: usize,
+    level: usize,
+    two: bool,
 }
 
 /// At most this many objects (the nearest ones in range) are drawn per camera.
@@ -582,6 +670,55 @@ struct PreparedObject {
     cols: (usize, usize),
     rows: (usize, usize),
     dist: f64,
+    /// The 8 corners in the camera's (forward, left, up) axes, when all are in front of the
+    /// camera (then each row only ray-casts the columns of the box's cross-section).
+    corners: Option<[[f64; 3]; 8]>,
+}
+
+impl PreparedObject {
+    /// The columns of `row` to ray-cast: the plane through the eye and the row's pixel
+    /// centres cuts the (convex) box in a convex polygon whose vertices lie on the box's
+    /// edges; their projections bound the pixels whose rays hit the box. One pixel of margin
+    /// on each side covers rounding (the ray cast decides). `None`: the row misses the box.
+    fn row_cols(&self, row: usize, cam: &Pinhole) -> Option<(usize, usize)> {
+        let Some(corners) = &self.corners else {
+            return Some(self.cols);
+        };
+        // The row's plane: up = k·forward.
+        let k = (cam.cy - (row as f64 + 0.5)) / cam.f;
+        let g = corners.map(|c| c[2] - k * c[0]);
+        let (mut umin, mut umax) = (f64::INFINITY, f64::NEG_INFINITY);
+        let tol = 1e-9;
+        for a in 0..8 {
+            for bit in [1, 2, 4] {
+                let b = a ^ bit;
+                if b < a {
+                    continue;
+                }
+                let (ga, gb) = (g[a], g[b]);
+                if ga.min(gb) > tol || ga.max(gb) < -tol {
+                    continue;
+                }
+                let t = if (ga - gb).abs() > tol {
+                    (ga / (ga - gb)).clamp(0.0, 1.0)
+                } else {
+                    0.5
+                };
+                let (ca, cb) = (corners[a], corners[b]);
+                let fwd = ca[0] + t * (cb[0] - ca[0]);
+                let left = ca[1] + t * (cb[1] - ca[1]);
+                let u = cam.cx - cam.f * left / fwd;
+                umin = umin.min(u);
+                umax = umax.max(u);
+            }
+        }
+        if umin > umax {
+            return None;
+        }
+        let first = ((umin - 1.5).ceil().max(0.0) as usize).max(self.cols.0);
+        let end = ((umax + 1.5).floor().max(0.0) as usize).min(self.cols.1);
+        (first < end).then_some((first, end))
+    }
 }
 
 impl CameraRenderer {
@@ -608,12 +745,38 @@ impl CameraRenderer {
         let faces = [BOX_COLOUR, BOT_COLOUR].map(|c| FACE_SHADE.map(|k| to_out(shade(c, k))));
         let sky = to_out(SKY).map(|x| x as f32);
         let sky_rays = rays.iter().take_while(|r| r.count == 0).count();
+        let sky_rows = sky_rays / cfg.width;
+        // A ray misses the floor or not by its row alone (the camera only pitches).
+        debug_assert!(rays[sky_rows * cfg.width..].iter().all(|r| r.count > 0));
+        let mut runs: Vec<FloorRun> = Vec::new();
+        for (i, ray) in rays.iter().enumerate().skip(sky_rows * cfg.width) {
+            let (level, two) = (ray.level as usize & (LEVELS - 1), ray.count == 2);
+            match runs.last_mut() {
+                Some(run) if run.level == level && run.two == two => run.len += 1,
+                _ => runs.push(FloorRun {
+                    start: i,
+                    len: 1,
+                    level,
+                    two,
+                }),
+            }
+        }
+        let taps = rays
+            .iter()
+            .map(|r| {
+                let t = r.taps;
+                [t[0][0], t[0][1], t[1][0], t[1][1]]
+            })
+            .collect();
         CameraRenderer {
             cfg: cfg.clone(),
             cam,
             texture,
-            sky_rows: sky_rays / cfg.width,
+            sky_rows,
+            #[cfg(test)]
             rays,
+            runs,
+            taps,
             sky,
             faces,
         }
@@ -638,36 +801,26 @@ impl CameraRenderer {
             CameraKind::Stereo => {
                 let (left, right) = out.split_at_mut(plane);
                 let half = 0.5 * self.cfg.baseline;
-                self.render_camera(car, half, objects, [left]);
-                self.render_camera(car, -half, objects, [right]);
+                let eyes = [half, -half].map(|side| car.to_world(Vec2::new(self.cfg.mount_x, side)));
+                self.render_floor_stereo(car, eyes, left, right);
+                self.render_objects(car, eyes[0], objects, &mut [left]);
+                self.render_objects(car, eyes[1], objects, &mut [right]);
             }
             CameraKind::FrontRgb => {
                 let (r, gb) = out.split_at_mut(plane);
                 let (g, b) = gb.split_at_mut(plane);
-                self.render_camera(car, 0.0, objects, [r, g, b]);
+                let eye = car.to_world(Vec2::new(self.cfg.mount_x, 0.0));
+                let mut planes = [r, g, b];
+                self.render_floor_rgb(car, eye, &mut planes);
+                self.render_objects(car, eye, objects, &mut planes);
             }
         }
     }
 
-    /// One camera at lateral offset `side` (m, + = left) into `C` planes.
-    fn render_camera<const C: usize>(
-        &self,
-        car: &Pose,
-        side: f64,
-        objects: &[SceneObject],
-        mut planes: [&mut [u8]; C],
-    ) {
-        let eye = car.to_world(Vec2::new(self.cfg.mount_x, side));
-        self.render_floor(car, eye, &mut planes);
-        self.render_objects(car, eye, objects, &mut planes);
-    }
-
-    fn render_floor<const C: usize>(&self, car: &Pose, eye: Vec2, planes: &mut [&mut [u8]; C]) {
+    /// Per mip level: the texture coordinates (texels of that level, from texel (0, 0)'s
+    /// centre) of the camera at `eye`, to which a frame adds the rotated car-frame taps.
+    fn tap_offsets(&self, eye: Vec2) -> [[f32; 2]; LEVELS] {
         let tex = &self.texture;
-        // Car-frame tap p (in texels of level L) → level-L texel coordinates from texel
-        // (0, 0)'s centre: R(yaw)·p + (eye − origin) / (texel·2^L) − 0.5.
-        let (s, c) = car.yaw.sin_cos();
-        let (c, s) = (c as f32, s as f32);
         let mut offsets = [[0.0f32; 2]; LEVELS];
         for (level, o) in offsets.iter_mut().enumerate() {
             let k = 1.0 / (tex.texel * (1u32 << level) as f64);
@@ -676,55 +829,82 @@ impl CameraRenderer {
                 ((eye.y - tex.origin.y) * k - 0.5) as f32,
             ];
         }
-        let lookup = |p: [f32; 2], level: usize| -> [f32; C] {
-            let o = offsets[level];
-            let u = o[0] + c * p[0] - s * p[1];
-            let v = o[1] + s * p[0] + c * p[1];
-            tex.sample::<C>(&tex.levels[level], u, v)
-        };
-        let mut sky = [0.0f32; C];
-        sky.copy_from_slice(&self.sky[..C]);
-        let shade = |ray: &FloorRay| -> [f32; C] {
-            // LEVELS is a power of two: the mask lets the compiler drop the bounds checks.
-            let level = ray.level as usize & (LEVELS - 1);
-            match ray.count {
-                0 => sky,
-                1 => lookup(ray.taps[0], level),
-                _ => {
-                    let x = lookup(ray.taps[0], level);
-                    let y = lookup(ray.taps[1], level);
-                    let mut m = [0.0f32; C];
-                    for k in 0..C {
-                        m[k] = 0.5 * (x[k] + y[k]);
-                    }
-                    m
-                }
-            }
-        };
-        // Values are within [0, 255]: round to nearest without a saturating cast.
-        let byte = |x: f32| round_to_int(x) as u8;
-        // One zipped loop per plane count: plain slices let the compiler keep everything
-        // in registers (the stores cannot alias the texture).
-        // The rows above the horizon are all sky (the camera only pitches): fill them.
+        offsets
+    }
+
+    /// The floor (and sky) of both stereo cameras in one pass over the rays (the cameras'
+    /// rays are the same in the car frame; only the offsets differ).
+    fn render_floor_stereo(&self, car: &Pose, eyes: [Vec2; 2], left: &mut [u8], right: &mut [u8]) {
+        let (s, c) = car.yaw.sin_cos();
+        let (c, s) = (c as f32, s as f32);
+        let (ol, or) = (self.tap_offsets(eyes[0]), self.tap_offsets(eyes[1]));
         let sky_len = self.sky_rows * self.cfg.width;
-        for (plane, &value) in planes.iter_mut().zip(&sky) {
-            plane[..sky_len].fill(byte(value));
+        let sky = to_byte(self.sky[0]);
+        left[..sky_len].fill(sky);
+        right[..sky_len].fill(sky);
+        // Car-frame tap p (texels of level L) → level-L texel coordinates:
+        // R(yaw)·p + (eye − origin) / (texel·2^L) − 0.5.
+        let at = |o: [f32; 2], x: f32, y: f32| (o[0] + c * x - s * y, o[1] + s * x + c * y);
+        for run in &self.runs {
+            let range = run.start..run.start + run.len;
+            let lv = &self.texture.levels[run.level];
+            let (ol, or) = (ol[run.level], or[run.level]);
+            let pixels = left[range.clone()]
+                .iter_mut()
+                .zip(right[range.clone()].iter_mut())
+                .zip(&self.taps[range]);
+            if run.two {
+                for ((l, r), t) in pixels {
+                    let tap = |o: [f32; 2], x: f32, y: f32| {
+                        let (u, v) = at(o, x, y);
+                        lv.tap_luma(u, v)
+                    };
+                    *l = pair_to_byte(tap(ol, t[0], t[1]), tap(ol, t[2], t[3]));
+                    *r = pair_to_byte(tap(or, t[0], t[1]), tap(or, t[2], t[3]));
+                }
+            } else {
+                for ((l, r), t) in pixels {
+                    let tap = |o: [f32; 2], x: f32, y: f32| {
+                        let (u, v) = at(o, x, y);
+                        lv.tap_luma(u, v)
+                    };
+                    *l = to_byte(tap(ol, t[0], t[1]));
+                    *r = to_byte(tap(or, t[0], t[1]));
+                }
+            }
         }
-        let rays = &self.rays[sky_len..];
-        match planes.as_mut_slice() {
-            [grey] => {
-                for (o, ray) in grey[sky_len..].iter_mut().zip(rays) {
-                    *o = byte(shade(ray)[0]);
-                }
+    }
+
+    /// The floor (and sky) of the RGB camera at `eye`.
+    fn render_floor_rgb(&self, car: &Pose, eye: Vec2, planes: &mut [&mut [u8]; 3]) {
+        let (s, c) = car.yaw.sin_cos();
+        let (c, s) = (c as f32, s as f32);
+        let offsets = self.tap_offsets(eye);
+        let sky_len = self.sky_rows * self.cfg.width;
+        for (plane, &value) in planes.iter_mut().zip(&self.sky) {
+            plane[..sky_len].fill(to_byte(value));
+        }
+        let [r, g, b] = planes;
+        for run in &self.runs {
+            let range = run.start..run.start + run.len;
+            let lv = &self.texture.levels[run.level];
+            let o = offsets[run.level];
+            let tap = |x: f32, y: f32| lv.tap_rgb(o[0] + c * x - s * y, o[1] + s * x + c * y);
+            let pixels = r[range.clone()]
+                .iter_mut()
+                .zip(g[range.clone()].iter_mut())
+                .zip(b[range.clone()].iter_mut())
+                .zip(&self.taps[range]);
+            for (((r, g), b), t) in pixels {
+                let p = tap(t[0], t[1]);
+                let v = if run.two {
+                    let q = tap(t[2], t[3]);
+                    [0, 1, 2].map(|k| pair_to_byte(p[k], q[k]))
+                } else {
+                    p.map(to_byte)
+                };
+                (*r, *g, *b) = (v[0], v[1], v[2]);
             }
-            [r, g, b] => {
-                let (r, g, b) = (&mut r[sky_len..], &mut g[sky_len..], &mut b[sky_len..]);
-                for (((r, g), b), ray) in r.iter_mut().zip(g.iter_mut()).zip(b.iter_mut()).zip(rays) {
-                    let v = shade(ray);
-                    (*r, *g, *b) = (byte(v[0]), byte(v[1]), byte(v[2]));
-                }
-            }
-            _ => unreachable!("cameras render 1 or 3 planes"),
         }
     }
 
@@ -755,7 +935,8 @@ impl CameraRenderer {
             let (mut umin, mut umax, mut vmin, mut vmax) =
                 (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
             let (mut ahead, mut near) = (0, false);
-            for k in 0..8 {
+            let mut corners = [[0.0f64; 3]; 8];
+            for (k, corner_out) in corners.iter_mut().enumerate() {
                 let corner = Vec2::new(
                     if k & 1 == 0 { half[0] } else { -half[0] },
                     if k & 2 == 0 { half[1] } else { -half[1] },
@@ -764,6 +945,7 @@ impl CameraRenderer {
                 let z = if k & 4 == 0 { 0.0 } else { half[2] } - self.cfg.mount_z;
                 let fwd = cam.cos_p * q.x - cam.sin_p * z;
                 let up = cam.sin_p * q.x + cam.cos_p * z;
+                *corner_out = [fwd, q.y, up];
                 if fwd > 0.0 {
                     ahead += 1;
                 }
@@ -811,6 +993,7 @@ impl CameraRenderer {
                 cols,
                 rows,
                 dist,
+                corners: (!near).then_some(corners),
             };
             if n < MAX_DRAWN_OBJECTS {
                 out[n] = prepared;
@@ -862,7 +1045,9 @@ impl CameraRenderer {
                 let Some(z_slab) = slab_interval(obj.origin[2], dz, 0.0, obj.half[2]) else {
                     continue;
                 };
-                let (first, end) = obj.cols;
+                let Some((first, end)) = obj.row_cols(row, cam) else {
+                    continue;
+                };
                 for (col, nearest) in depth.iter_mut().enumerate().take(end).skip(first) {
                     let dy = (cx - (col as f32 + 0.5)) / f;
                     let bx = obj.cos * dx - obj.sin * dy;
@@ -1227,6 +1412,44 @@ mod tests {
             object_at(ObjectKind::BotCar, &car, 2.5, -0.3, -0.2),
         ];
         assert_eq!(render(&r, &car, &objects), render(&r, &car, &objects));
+    }
+
+    /// Writes raw renders of a fixed set of scenes to `$CAMERA_DUMP` (for comparing two
+    /// versions of the renderer byte by byte): `CAMERA_DUMP=/tmp/a.bin cargo test -p racer-sim
+    /// --release camera::tests::dump_raw -- --ignored`.
+    #[test]
+    #[ignore]
+    fn dump_raw() {
+        let Ok(path) = std::env::var("CAMERA_DUMP") else {
+            return;
+        };
+        let t = wide();
+        let mut all = Vec::new();
+        for kind in [CameraKind::Stereo, CameraKind::FrontRgb] {
+            let cfg = CameraConfig {
+                kind,
+                ..CameraConfig::default()
+            };
+            let r = CameraRenderer::new(&cfg, &t);
+            for k in 0..40 {
+                let s = k as f64 * 0.77;
+                let mut car = car_at(&t, s);
+                car.yaw += 0.3 * ((k % 5) as f64 - 2.0);
+                let objects: Vec<SceneObject> = (0..(k % 7))
+                    .map(|j| {
+                        let kind = if j % 3 == 2 {
+                            ObjectKind::BotCar
+                        } else {
+                            ObjectKind::Box
+                        };
+                        let left = 0.6 * (((j * 7 + k) % 5) as f64 - 2.0) / 2.0;
+                        object_at(kind, &car, 0.5 + 0.45 * j as f64, left, 0.4 * (j + k) as f64)
+                    })
+                    .collect();
+                all.extend(render(&r, &car, &objects));
+            }
+        }
+        std::fs::write(&path, &all).expect("write dump");
     }
 
     /// Writes sample images to the temp dir for eyeballing: `cargo test -p racer-sim
