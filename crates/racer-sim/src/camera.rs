@@ -259,13 +259,37 @@ impl TexLevel {
         (j * self.width + i, fu, fv)
     }
 
-    /// A luma tap.
+    /// [`CHUNK`] luma taps at car-frame points (`x`, `y`) (texels of this level), rotated by
+    /// (`c`, `s`) and offset by `o`. Three simple loops over the chunk (coordinates, texel
+    /// loads, blends), so the first and last vectorise.
     #[inline(always)]
-    fn tap_luma(&self, u: f32, v: f32) -> f32 {
-        let (at, fu, fv) = self.locate(u, v);
-        let q = self.texels[at];
-        let [a, b, c, d] = q.to_le_bytes().map(|x| x as f32);
-        bilinear(a, b, c, d, fu, fv)
+    fn taps_luma(&self, o: [f32; 2], c: f32, s: f32, x: &[f32; CHUNK], y: &[f32; CHUNK], out: &mut [f32; CHUNK]) {
+        let mut at = [0i32; CHUNK];
+        let mut fu = [0.0f32; CHUNK];
+        let mut fv = [0.0f32; CHUNK];
+        let (lo, hi_i, hi_j) = (-PAD as f32, self.max_i as f32, self.max_j as f32);
+        let w = self.width as i32;
+        for k in 0..CHUNK {
+            let u = o[0] + c * x[k] - s * y[k];
+            let v = o[1] + s * x[k] + c * y[k];
+            // floor(u) as round(u − 0.5), clamped onto the padding (see `locate`); the
+            // clamp is on floats (minps/maxps) and the integers are then in range.
+            let (iu, iv) = (
+                round_to_int(clamp(u - 0.5, lo, hi_i)),
+                round_to_int(clamp(v - 0.5, lo, hi_j)),
+            );
+            fu[k] = u - iu as f32;
+            fv[k] = v - iv as f32;
+            at[k] = (iv + PAD) * w + iu + PAD;
+        }
+        let mut q = [0u32; CHUNK];
+        for k in 0..CHUNK {
+            q[k] = self.texels[at[k] as usize];
+        }
+        for k in 0..CHUNK {
+            let [a, b, c, d] = q[k].to_le_bytes().map(|x| x as f32);
+            out[k] = bilinear(a, b, c, d, fu[k], fv[k]);
+        }
     }
 
     /// An RGB tap.
@@ -280,6 +304,20 @@ impl TexLevel {
             self.texels[at + w + 1].to_le_bytes(),
         );
         [0, 1, 2].map(|k| bilinear(p[k] as f32, q[k] as f32, r[k] as f32, s[k] as f32, fu, fv))
+    }
+}
+
+/// Pixels per chunk of the floor pass.
+const CHUNK: usize = 16;
+
+/// `x` clamped to [`lo`, `hi`] by comparisons (minss/maxss; NaN gives `lo`).
+#[inline(always)]
+fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
+    let x = if x > lo { x } else { lo };
+    if x < hi {
+        x
+    } else {
+        hi
     }
 }
 
@@ -633,8 +671,9 @@ pub struct CameraRenderer {
     rays: Vec<FloorRay>,
     /// The floor pixels (all pixels after the sky rows) as runs of one level and tap count.
     runs: Vec<FloorRun>,
-    /// Per pixel: the car-frame taps of `rays` (texels of their level), (x0, y0, x1, y1).
-    taps: Vec<[f32; 4]>,
+    /// Per pixel: the car-frame taps of `rays` (texels of their level), as x0, y0, x1, y1
+    /// arrays (padded by a chunk, so the floor pass reads whole chunks).
+    taps: [Vec<f32>; 4],
     /// Leading rows that see no floor at all.
     sky_rows: usize,
     /// The sky shade in the output colour space.
@@ -761,13 +800,11 @@ impl CameraRenderer {
                 }),
             }
         }
-        let taps = rays
-            .iter()
-            .map(|r| {
-                let t = r.taps;
-                [t[0][0], t[0][1], t[1][0], t[1][1]]
-            })
-            .collect();
+        let taps = [(0, 0), (0, 1), (1, 0), (1, 1)].map(|(tap, axis)| {
+            let mut v: Vec<f32> = rays.iter().map(|r| r.taps[tap][axis]).collect();
+            v.resize(rays.len() + CHUNK, 0.0);
+            v
+        });
         CameraRenderer {
             cfg: cfg.clone(),
             cam,
@@ -837,39 +874,40 @@ impl CameraRenderer {
     fn render_floor_stereo(&self, car: &Pose, eyes: [Vec2; 2], left: &mut [u8], right: &mut [u8]) {
         let (s, c) = car.yaw.sin_cos();
         let (c, s) = (c as f32, s as f32);
-        let (ol, or) = (self.tap_offsets(eyes[0]), self.tap_offsets(eyes[1]));
+        let offsets = [self.tap_offsets(eyes[0]), self.tap_offsets(eyes[1])];
         let sky_len = self.sky_rows * self.cfg.width;
         let sky = to_byte(self.sky[0]);
         left[..sky_len].fill(sky);
         right[..sky_len].fill(sky);
-        // Car-frame tap p (texels of level L) → level-L texel coordinates:
-        // R(yaw)·p + (eye − origin) / (texel·2^L) − 0.5.
-        let at = |o: [f32; 2], x: f32, y: f32| (o[0] + c * x - s * y, o[1] + s * x + c * y);
+        let mut outs = [left, right];
+        let mut shade = [[0.0f32; CHUNK]; 2];
         for run in &self.runs {
-            let range = run.start..run.start + run.len;
             let lv = &self.texture.levels[run.level];
-            let (ol, or) = (ol[run.level], or[run.level]);
-            let pixels = left[range.clone()]
-                .iter_mut()
-                .zip(right[range.clone()].iter_mut())
-                .zip(&self.taps[range]);
-            if run.two {
-                for ((l, r), t) in pixels {
-                    let tap = |o: [f32; 2], x: f32, y: f32| {
-                        let (u, v) = at(o, x, y);
-                        lv.tap_luma(u, v)
+            let end = run.start + run.len;
+            for at in (run.start..end).step_by(CHUNK) {
+                let n = CHUNK.min(end - at);
+                let taps = |k: usize| -> &[f32; CHUNK] {
+                    let Some(t) = self.taps[k].get(at..at + CHUNK).and_then(|t| t.try_into().ok()) else {
+                        unreachable!("the tap arrays are padded by a chunk")
                     };
-                    *l = pair_to_byte(tap(ol, t[0], t[1]), tap(ol, t[2], t[3]));
-                    *r = pair_to_byte(tap(or, t[0], t[1]), tap(or, t[2], t[3]));
-                }
-            } else {
-                for ((l, r), t) in pixels {
-                    let tap = |o: [f32; 2], x: f32, y: f32| {
-                        let (u, v) = at(o, x, y);
-                        lv.tap_luma(u, v)
-                    };
-                    *l = to_byte(tap(ol, t[0], t[1]));
-                    *r = to_byte(tap(or, t[0], t[1]));
+                    t
+                };
+                for (eye, out) in outs.iter_mut().enumerate() {
+                    let o = offsets[eye][run.level];
+                    let shade = &mut shade[eye];
+                    lv.taps_luma(o, c, s, taps(0), taps(1), shade);
+                    let dst = &mut out[at..at + n];
+                    if run.two {
+                        let mut second = [0.0f32; CHUNK];
+                        lv.taps_luma(o, c, s, taps(2), taps(3), &mut second);
+                        for (d, (&a, &b)) in dst.iter_mut().zip(shade.iter().zip(&second)) {
+                            *d = pair_to_byte(a, b);
+                        }
+                    } else {
+                        for (d, &a) in dst.iter_mut().zip(shade.iter()) {
+                            *d = to_byte(a);
+                        }
+                    }
                 }
             }
         }
@@ -894,8 +932,9 @@ impl CameraRenderer {
                 .iter_mut()
                 .zip(g[range.clone()].iter_mut())
                 .zip(b[range.clone()].iter_mut())
-                .zip(&self.taps[range]);
-            for (((r, g), b), t) in pixels {
+                .zip(range);
+            for (((r, g), b), i) in pixels {
+                let t = self.taps.each_ref().map(|v| v[i]);
                 let p = tap(t[0], t[1]);
                 let v = if run.two {
                     let q = tap(t[2], t[3]);
