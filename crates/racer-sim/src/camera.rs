@@ -678,6 +678,9 @@ pub struct CameraRenderer {
     sky_rows: usize,
     /// The sky shade in the output colour space.
     sky: [f32; 3],
+    /// Per column: the car-frame left component of its rays (optical component 1), padded
+    /// by a chunk.
+    col_dy: Vec<f32>,
     /// Object face colours in the output colour space: [kind][face] (kind 0 = box, 1 = bot).
     faces: [[[u8; 3]; 3]; 2],
 }
@@ -709,55 +712,6 @@ struct PreparedObject {
     cols: (usize, usize),
     rows: (usize, usize),
     dist: f64,
-    /// The 8 corners in the camera's (forward, left, up) axes, when all are in front of the
-    /// camera (then each row only ray-casts the columns of the box's cross-section).
-    corners: Option<[[f64; 3]; 8]>,
-}
-
-impl PreparedObject {
-    /// The columns of `row` to ray-cast: the plane through the eye and the row's pixel
-    /// centres cuts the (convex) box in a convex polygon whose vertices lie on the box's
-    /// edges; their projections bound the pixels whose rays hit the box. One pixel of margin
-    /// on each side covers rounding (the ray cast decides). `None`: the row misses the box.
-    fn row_cols(&self, row: usize, cam: &Pinhole) -> Option<(usize, usize)> {
-        let Some(corners) = &self.corners else {
-            return Some(self.cols);
-        };
-        // The row's plane: up = k·forward.
-        let k = (cam.cy - (row as f64 + 0.5)) / cam.f;
-        let g = corners.map(|c| c[2] - k * c[0]);
-        let (mut umin, mut umax) = (f64::INFINITY, f64::NEG_INFINITY);
-        let tol = 1e-9;
-        for a in 0..8 {
-            for bit in [1, 2, 4] {
-                let b = a ^ bit;
-                if b < a {
-                    continue;
-                }
-                let (ga, gb) = (g[a], g[b]);
-                if ga.min(gb) > tol || ga.max(gb) < -tol {
-                    continue;
-                }
-                let t = if (ga - gb).abs() > tol {
-                    (ga / (ga - gb)).clamp(0.0, 1.0)
-                } else {
-                    0.5
-                };
-                let (ca, cb) = (corners[a], corners[b]);
-                let fwd = ca[0] + t * (cb[0] - ca[0]);
-                let left = ca[1] + t * (cb[1] - ca[1]);
-                let u = cam.cx - cam.f * left / fwd;
-                umin = umin.min(u);
-                umax = umax.max(u);
-            }
-        }
-        if umin > umax {
-            return None;
-        }
-        let first = ((umin - 1.5).ceil().max(0.0) as usize).max(self.cols.0);
-        let end = ((umax + 1.5).floor().max(0.0) as usize).min(self.cols.1);
-        (first < end).then_some((first, end))
-    }
 }
 
 impl CameraRenderer {
@@ -805,9 +759,13 @@ impl CameraRenderer {
             v.resize(rays.len() + CHUNK, 0.0);
             v
         });
+        let (cx, f) = (cam.cx as f32, cam.f as f32);
+        let mut col_dy: Vec<f32> = (0..cfg.width).map(|col| (cx - (col as f32 + 0.5)) / f).collect();
+        col_dy.resize(cfg.width + CHUNK, 0.0);
         CameraRenderer {
             cfg: cfg.clone(),
             cam,
+            col_dy,
             texture,
             sky_rows,
             #[cfg(test)]
@@ -974,8 +932,7 @@ impl CameraRenderer {
             let (mut umin, mut umax, mut vmin, mut vmax) =
                 (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
             let (mut ahead, mut near) = (0, false);
-            let mut corners = [[0.0f64; 3]; 8];
-            for (k, corner_out) in corners.iter_mut().enumerate() {
+            for k in 0..8 {
                 let corner = Vec2::new(
                     if k & 1 == 0 { half[0] } else { -half[0] },
                     if k & 2 == 0 { half[1] } else { -half[1] },
@@ -984,7 +941,6 @@ impl CameraRenderer {
                 let z = if k & 4 == 0 { 0.0 } else { half[2] } - self.cfg.mount_z;
                 let fwd = cam.cos_p * q.x - cam.sin_p * z;
                 let up = cam.sin_p * q.x + cam.cos_p * z;
-                *corner_out = [fwd, q.y, up];
                 if fwd > 0.0 {
                     ahead += 1;
                 }
@@ -1032,7 +988,6 @@ impl CameraRenderer {
                 cols,
                 rows,
                 dist,
-                corners: (!near).then_some(corners),
             };
             if n < MAX_DRAWN_OBJECTS {
                 out[n] = prepared;
@@ -1068,9 +1023,13 @@ impl CameraRenderer {
         let row_hi = prepared.iter().map(|o| o.rows.1).max().unwrap_or(0);
         let cam = &self.cam;
         let (cos_p, sin_p, f) = (cam.cos_p as f32, cam.sin_p as f32, cam.f as f32);
-        let (cx, cy) = (cam.cx as f32, cam.cy as f32);
+        let cy = cam.cy as f32;
         let mount_z = self.cfg.mount_z as f32;
-        let mut depth = [0.0f32; MAX_WIDTH];
+        // Per column: the nearest hit so far, and what it hit (0: nothing; else 1 + face
+        // index into `palette`). Padded by a chunk: the pass reads whole chunks.
+        let mut depth = [0.0f32; MAX_WIDTH + CHUNK];
+        let mut hit = [0u8; MAX_WIDTH + CHUNK];
+        let palette: [[u8; 3]; 6] = [0, 1, 2, 3, 4, 5].map(|k| self.faces[k / 3][k % 3]);
         for row in row_lo..row_hi {
             // Ray direction (forward, left, up) in the car frame, optical component 1: the
             // forward and up parts depend on the row only, so the floor depth does too.
@@ -1078,45 +1037,63 @@ impl CameraRenderer {
             let dx = cos_p + sin_p * up_c;
             let dz = -sin_p + cos_p * up_c;
             let floor_t = if dz < 0.0 { mount_z / -dz } else { f32::INFINITY };
-            depth[..w].fill(floor_t);
+            depth.fill(floor_t);
+            let (mut lo, mut hi) = (w, 0);
             for obj in prepared.iter().filter(|o| o.rows.0 <= row && row < o.rows.1) {
                 // The vertical slab depends on the row only.
                 let Some(z_slab) = slab_interval(obj.origin[2], dz, 0.0, obj.half[2]) else {
                     continue;
                 };
-                let Some((first, end)) = obj.row_cols(row, cam) else {
-                    continue;
-                };
-                for (col, nearest) in depth.iter_mut().enumerate().take(end).skip(first) {
-                    let dy = (cx - (col as f32 + 0.5)) / f;
-                    let bx = obj.cos * dx - obj.sin * dy;
-                    let by = obj.sin * dx + obj.cos * dy;
-                    let Some(x_slab) = slab_interval(obj.origin[0], bx, -obj.half[0], obj.half[0]) else {
-                        continue;
+                let (first, end) = obj.cols;
+                (lo, hi) = (lo.min(first), hi.max(end));
+                let code = 1 + 3 * obj.kind as u8;
+                for start in (first..end).step_by(CHUNK) {
+                    let Some(dys) = self.col_dy.get(start..start + CHUNK) else {
+                        unreachable!("col_dy is padded by a chunk")
                     };
-                    let Some(y_slab) = slab_interval(obj.origin[1], by, -obj.half[1], obj.half[1]) else {
-                        continue;
-                    };
-                    let t_in = x_slab.0.max(y_slab.0).max(z_slab.0);
-                    let t_out = x_slab.1.min(y_slab.1).min(z_slab.1);
-                    // Entry distance, 0 when the camera is inside the box.
-                    let t = t_in.max(0.0);
-                    if t > t_out || t >= *nearest {
-                        continue;
+                    let depth = &mut depth[start..start + CHUNK];
+                    let hit = &mut hit[start..start + CHUNK];
+                    // Branch-free slab test over the chunk (vectorises), then the depth
+                    // test of the first n lanes.
+                    let mut ts = [0.0f32; CHUNK];
+                    let mut faces = [0u8; CHUNK];
+                    for k in 0..CHUNK {
+                        let dy = dys[k];
+                        let bx = obj.cos * dx - obj.sin * dy;
+                        let by = obj.sin * dx + obj.cos * dy;
+                        let x_slab = slab_interval_or_empty(obj.origin[0], bx, -obj.half[0], obj.half[0]);
+                        let y_slab = slab_interval_or_empty(obj.origin[1], by, -obj.half[1], obj.half[1]);
+                        // (No NaN here: plain comparisons are `f32::max`/`min`.)
+                        let t_in = max(max(x_slab.0, y_slab.0), z_slab.0);
+                        let t_out = min(min(x_slab.1, y_slab.1), z_slab.1);
+                        // Entry distance, 0 when the camera is inside the box; +∞ on a miss.
+                        let t = max(t_in, 0.0);
+                        ts[k] = if t > t_out { f32::INFINITY } else { t };
+                        faces[k] = if t_in == z_slab.0 {
+                            2
+                        } else if t_in == x_slab.0 {
+                            0
+                        } else {
+                            1
+                        };
                     }
-                    *nearest = t;
-                    let face = if t_in == z_slab.0 {
-                        2
-                    } else if t_in == x_slab.0 {
-                        0
-                    } else {
-                        1
-                    };
-                    let colour = &self.faces[obj.kind][face];
-                    let i = row * w + col;
+                    let lanes = depth.iter_mut().zip(hit.iter_mut()).zip(ts.iter().zip(&faces));
+                    for ((d, h), (&t, &face)) in lanes.take(end - start) {
+                        if t < *d {
+                            *d = t;
+                            *h = code + face;
+                        }
+                    }
+                }
+            }
+            let base = row * w;
+            for (col, h) in hit.iter_mut().enumerate().take(hi).skip(lo) {
+                if *h != 0 {
+                    let colour = &palette[(*h - 1) as usize % 6];
                     for k in 0..C {
-                        planes[k][i] = colour[k];
+                        planes[k][base + col] = colour[k];
                     }
+                    *h = 0;
                 }
             }
         }
@@ -1133,6 +1110,43 @@ fn slab_interval(origin: f32, dir: f32, lo: f32, hi: f32) -> Option<(f32, f32)> 
     let inv = 1.0 / dir;
     let (t0, t1) = ((lo - origin) * inv, (hi - origin) * inv);
     Some(if t0 < t1 { (t0, t1) } else { (t1, t0) })
+}
+
+/// max and min by one comparison (maxss/minss), for values that are not NaN.
+#[inline(always)]
+fn max(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+#[inline(always)]
+fn min(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// [`slab_interval`] without branches: an empty interval (+∞, −∞) instead of `None`.
+#[inline(always)]
+fn slab_interval_or_empty(origin: f32, dir: f32, lo: f32, hi: f32) -> (f32, f32) {
+    let inv = 1.0 / dir;
+    let (t0, t1) = ((lo - origin) * inv, (hi - origin) * inv);
+    let (a, b) = if t0 < t1 { (t0, t1) } else { (t1, t0) };
+    let inside = lo <= origin && origin <= hi;
+    let (pa, pb) = if inside {
+        (f32::NEG_INFINITY, f32::INFINITY)
+    } else {
+        (f32::INFINITY, f32::NEG_INFINITY)
+    };
+    if dir == 0.0 {
+        (pa, pb)
+    } else {
+        (a, b)
+    }
 }
 
 #[cfg(test)]
