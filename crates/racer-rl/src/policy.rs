@@ -91,8 +91,9 @@ pub struct PolicyConfig {
     pub head_hidden: Vec<i64>,
     /// Initial log σ of the Gaussian head for continuous actions (−0.5).
     pub log_std_init: f64,
-    /// Compute precision of the forward pass: `fp32` (default) or `bf16` mixed precision
-    /// (fp32 master weights cast to bf16 inside forward; outputs and losses in fp32).
+    /// Compute precision of the forward pass: `auto` (default: bf16 where measured faster,
+    /// see [`Precision::Auto`]), `fp32`, or `bf16` mixed precision (fp32 master weights cast
+    /// to bf16 inside forward; outputs and losses in fp32).
     pub precision: Precision,
 }
 
@@ -100,9 +101,41 @@ pub struct PolicyConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
+    /// bf16 where it was measured faster, else fp32: bf16 for a camera (CNN) encoder on a
+    /// CPU with AVX-512 BF16 (the paper's network: one PPO minibatch step 148 ms instead of
+    /// 258 ms on the 2-core development machine, `racer bench-learn`); fp32 for MLP
+    /// encoders (CartPole), on other CPUs, and on CUDA (not measured there yet).
     #[default]
+    Auto,
     Fp32,
     Bf16,
+}
+
+impl Precision {
+    /// The precision `Auto` stands for on `device` for a policy with or without a CNN.
+    pub fn resolve(self, device: tch::Device, has_camera: bool) -> Precision {
+        match self {
+            Precision::Auto => {
+                if device == tch::Device::Cpu && has_camera && cpu_has_bf16() {
+                    Precision::Bf16
+                } else {
+                    Precision::Fp32
+                }
+            }
+            p => p,
+        }
+    }
+}
+
+fn cpu_has_bf16() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512bf16")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
 impl Default for PolicyConfig {
@@ -119,7 +152,7 @@ impl Default for PolicyConfig {
             mlp_activation: Activation::Tanh,
             head_hidden: vec![128],
             log_std_init: -0.5,
-            precision: Precision::Fp32,
+            precision: Precision::Auto,
         }
     }
 }
@@ -577,9 +610,12 @@ impl Policy {
             log_std,
             kind,
             latent_dim,
-            compute: match cfg.precision {
-                Precision::Fp32 => None,
+            compute: match cfg
+                .precision
+                .resolve(p.device(), obs.parts.iter().any(|part| part.dtype == ObsDtype::U8))
+            {
                 Precision::Bf16 => Some(Kind::BFloat16),
+                _ => None,
             },
         })
     }

@@ -92,10 +92,12 @@ fn ppo_learns_to_drive_from_pixels() {
     );
 }
 
-/// 80 iterations × 512 steps = 40 960 env steps (about 45 s on 2 cores). Measured on this
-/// machine, evaluation mean progress over the same 16 episodes: random policy 10.2 %,
-/// untrained argmax policy 11.4 %, trained 30.5 % (seed 1, the test's) and 35.5 % (seed 2).
-/// After only 40 iterations it was 29.5 %, 6.5 % and 51.1 % for seeds 1–3: learning is
-/// still noisy this early, hence the doubled budget. `RACER_LEARN_SEED` re-measures.
+/// 80 iterations × 512 steps = 40 960 env steps (about 30 s on 2 cores). Measured on the
+/// development machine, evaluation mean progress over the same 16 episodes: random policy
+/// 10.2 %, untrained argmax policy 11.4 %; trained with the default precision (`auto`, bf16
+/// on that CPU) 100.0 % for seeds 1 (the test's) and 2 — every evaluation episode a lap;
+/// trained in fp32, 30.5 % and 35.5 %. After only 40 iterations (fp32) it was 29.5 %, 6.5 %
+/// and 51.1 % for seeds 1–3: learning is still noisy this early, hence the budget and a
+/// threshold far below what the runs reached. `RACER_LEARN_SEED` re-measures.
 const ITERATIONS: u64 = 80;
 const THRESHOLD_ABOVE_RANDOM: f64 = 10.0;

@@ -15,8 +15,8 @@ pub struct BenchLearnArgs {
     /// auto, cpu or cuda.
     #[arg(long, default_value = "auto")]
     device: DeviceChoice,
-    /// fp32 or bf16 (mixed precision: fp32 master weights).
-    #[arg(long, default_value = "fp32", value_parser = parse_precision)]
+    /// auto (the training default), fp32 or bf16 (mixed precision: fp32 master weights).
+    #[arg(long, default_value = "auto", value_parser = parse_precision)]
     precision: Precision,
     /// Repetitions per timing.
     #[arg(long, default_value_t = 5)]
@@ -31,17 +31,19 @@ pub struct BenchLearnArgs {
 
 fn parse_precision(s: &str) -> Result<Precision, String> {
     match s {
+        "auto" => Ok(Precision::Auto),
         "fp32" => Ok(Precision::Fp32),
         "bf16" => Ok(Precision::Bf16),
-        _ => Err(format!("{s:?}: expected fp32 or bf16")),
+        _ => Err(format!("{s:?}: expected auto, fp32 or bf16")),
     }
 }
 
 pub fn run(args: BenchLearnArgs) -> anyhow::Result<()> {
     let device = args.device.resolve()?;
     println!(
-        "racer bench-learn: device {device:?}, {:?}, libtorch threads {}, {} reps",
+        "racer bench-learn: device {device:?}, precision {:?} (resolves to {:?}), libtorch threads {}, {} reps",
         args.precision,
+        args.precision.resolve(device, true),
         tch::get_num_threads(),
         args.reps
     );
