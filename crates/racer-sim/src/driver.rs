@@ -41,10 +41,7 @@ impl PurePursuit {
         let len = track.length();
         let mut best: Option<(f64, crate::objects::Lane)> = None;
         for (s, lane) in world.arc_positions().iter().zip(world.lanes()) {
-            let mut d = (s - car_s).rem_euclid(len);
-            if d > 0.5 * len {
-                d -= len;
-            }
+            let d = crate::track::wrap_arc(s - car_s, len);
             if d > -self.clear_distance && d < self.avoid_distance && best.is_none_or(|(b, _)| d.abs() < b.abs()) {
                 best = Some((d, *lane));
             }

@@ -22,7 +22,7 @@ use crate::lidar::{Lidar, LidarParams};
 use crate::objects::{BotParams, Collision, Lane, ObstacleParams, World};
 use crate::params::{compute_progress, RewardParams};
 use crate::reward::{make_reward_fn, RewardFn, RewardInput};
-use crate::track::{LoadOptions, Track, TrackError};
+use crate::track::{find_prev_next, LoadOptions, Track, TrackError};
 use crate::vector::{ObsDtype, ObsSpec};
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
@@ -191,6 +191,7 @@ pub struct RacerEnv {
     lidar_targets: Vec<OrientedRect>,
     lidar_ranges: Vec<f32>,
     object_order: Vec<(f64, usize)>,
+    object_ndists: Vec<f64>,
 }
 
 impl RacerEnv {
@@ -206,10 +207,7 @@ impl RacerEnv {
         let reversed = cfg.reverse_dir ^ (cfg.alternate_driving_direction && index % 2 == 1);
         let reward_fn = make_reward_fn(&cfg.reward_function).expect("validated reward function name");
         let world = World::new(shared.obstacles.clone(), shared.bots.clone());
-        let beams = shared
-            .lidar
-            .as_ref()
-            .map_or(0, |_| cfg.lidar_params().map_or(64, |p| p.beams));
+        let beams = shared.lidar.as_ref().map_or(0, Lidar::beams);
         RacerEnv {
             rng: Pcg64::seed_from_u64(mix_seed(seed, index as u64)),
             car: CarState::default(),
@@ -231,6 +229,7 @@ impl RacerEnv {
             lidar_targets: Vec::new(),
             lidar_ranges: vec![0.0; beams],
             object_order: Vec::new(),
+            object_ndists: Vec::new(),
             shared,
         }
     }
@@ -508,10 +507,9 @@ impl RacerEnv {
         } else {
             self.object_order.sort_by(|a, b| a.0.total_cmp(&b.0));
             // The simapp's find_prev_next over the objects' sorted normalised distances.
-            let len = self.object_order.len();
-            let next_pos = self.object_order.partition_point(|&(v, _)| v <= loc.ndist);
-            let prev_pos = if next_pos == 0 { len - 1 } else { next_pos - 1 };
-            let next_pos = if next_pos == len { 0 } else { next_pos };
+            self.object_ndists.clear();
+            self.object_ndists.extend(self.object_order.iter().map(|&(v, _)| v));
+            let [prev_pos, next_pos] = find_prev_next(&self.object_ndists, loc.ndist);
             let prev = self.object_order[prev_pos].1;
             let next = self.object_order[next_pos].1;
             p.closest_objects = [prev, next];

@@ -17,7 +17,7 @@
 
 use crate::geometry::{OrientedRect, Pose, Vec2};
 use crate::scene::{ObjectKind, SceneObject};
-use crate::track::{Track, TrackLine};
+use crate::track::{wrap_arc, Track, TrackLine};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
@@ -395,17 +395,19 @@ fn overlaps_fast(a: &OrientedRect, b: &OrientedRect) -> bool {
     (a.pose.pos - b.pose.pos).norm_sq() <= reach * reach && a.overlaps(b)
 }
 
-/// Wraps an arc difference into (−L/2, L/2].
-#[inline]
-fn wrap_arc(diff: f64, length: f64) -> f64 {
-    if length.is_nan() || length <= 0.0 {
-        return diff;
+/// The simapp's lane choice: random when randomised, else alternating from the inner lane.
+fn pick_lane(randomize: bool, i: usize, rng: &mut impl Rng) -> Lane {
+    if randomize {
+        if rng.gen_bool(0.5) {
+            Lane::Inner
+        } else {
+            Lane::Outer
+        }
+    } else if i % 2 == 0 {
+        Lane::Inner
+    } else {
+        Lane::Outer
     }
-    let mut r = diff.rem_euclid(length);
-    if r > 0.5 * length {
-        r -= length;
-    }
-    r
 }
 
 /// The simapp's placement (§6, §7): `linspace(min_dist, L − 1, n)` from waypoint 0; if
@@ -507,17 +509,7 @@ impl World {
                 &mut self.scratch_order,
             );
             for (i, &d) in self.scratch_d.iter().enumerate() {
-                let lane = if op.randomize {
-                    if rng.gen_bool(0.5) {
-                        Lane::Inner
-                    } else {
-                        Lane::Outer
-                    }
-                } else if i % 2 == 0 {
-                    Lane::Inner
-                } else {
-                    Lane::Outer
-                };
+                let lane = pick_lane(op.randomize, i, rng);
                 self.arcs.push(d);
                 self.lanes.push(lane);
             }
@@ -564,17 +556,7 @@ impl World {
             );
             self.rng = Pcg64::seed_from_u64(rng.gen());
             for (i, &d0) in self.scratch_d.iter().enumerate() {
-                let lane = if bp.randomize {
-                    if rng.gen_bool(0.5) {
-                        Lane::Inner
-                    } else {
-                        Lane::Outer
-                    }
-                } else if i % 2 == 0 {
-                    Lane::Inner
-                } else {
-                    Lane::Outer
-                };
+                let lane = pick_lane(bp.randomize, i, rng);
                 let next_change_clock = uniform(&mut self.rng, bp.lower_lane_change_time, bp.upper_lane_change_time);
                 self.bots.push(Bot {
                     d0,

@@ -143,14 +143,9 @@ pub struct HeadToBot {
     ahead: Vec<bool>,
 }
 
-/// Signed arc distance from the car at `car_s` to an object at `obj_s` on a loop of length
-/// `len`, wrapped into (−len/2, len/2]: > 0 when the object is ahead.
+/// Signed arc distance from the car at `car_s` to an object at `obj_s`: > 0 when ahead.
 fn signed_arc(obj_s: f64, car_s: f64, len: f64) -> f64 {
-    let mut d = (obj_s - car_s).rem_euclid(len);
-    if d > 0.5 * len {
-        d -= len;
-    }
-    d
+    crate::track::wrap_arc(obj_s - car_s, len)
 }
 
 /// An overtake only counts when the bot is near the car: a bot half a lap away flips from
@@ -161,7 +156,7 @@ impl HeadToBot {
     fn positions(p: &RewardParams) -> impl Iterator<Item = f64> + '_ {
         p.objects_distance
             .iter()
-            .map(move |&s| signed_arc(s, p.projection_distance, p.track_length.max(1e-9)))
+            .map(move |&s| signed_arc(s, p.projection_distance, p.track_length))
     }
 }
 

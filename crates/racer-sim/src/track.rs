@@ -710,6 +710,20 @@ impl Track {
     }
 }
 
+/// Wraps an arc-length difference on a loop of `length` into (−length/2, length/2]: the
+/// signed distance along the track, > 0 ahead. Returns `diff` unchanged for a degenerate loop.
+#[inline]
+pub fn wrap_arc(diff: f64, length: f64) -> f64 {
+    if length.is_nan() || length <= 0.0 {
+        return diff;
+    }
+    let mut r = diff.rem_euclid(length);
+    if r > 0.5 * length {
+        r -= length;
+    }
+    r
+}
+
 /// The simapp's `find_prev_next`: `next = bisect_right(ndists, x)`, `prev = next − 1`, with
 /// `prev = −1` wrapping to the last index and `next = len` wrapping to 0.
 pub fn find_prev_next(ndists: &[f64], x: f64) -> [usize; 2] {
