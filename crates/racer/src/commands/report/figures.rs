@@ -474,7 +474,7 @@ fn draw_box_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BoxPane
     if p.rules.iter().any(|r| !r.label.is_empty()) {
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
+            .position(emptiest_corner(&p.cells, (y0, y1)))
             .label_font(("sans-serif", 13))
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(180, 180, 180))
@@ -484,9 +484,65 @@ fn draw_box_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BoxPane
     Ok(())
 }
 
+/// The corner of a box-plot panel with the fewest episode dots under the legend, so the legend
+/// hides as little data as possible (ties go to the first corner listed). The legend covers
+/// about the outermost 3 cells and 15 % of the height.
+fn emptiest_corner(cells: &[BoxCell], (y0, y1): (f64, f64)) -> SeriesLabelPosition {
+    let n = cells.len();
+    let band = 0.15 * (y1 - y0);
+    let covered = |right: bool, upper: bool| -> usize {
+        let near: Vec<&BoxCell> = if right {
+            cells.iter().rev().take(3).collect()
+        } else {
+            cells.iter().take(3.min(n)).collect()
+        };
+        near.iter()
+            .flat_map(|c| c.values.iter())
+            .filter(|&&v| if upper { v >= y1 - band } else { v <= y0 + band })
+            .count()
+    };
+    [
+        (SeriesLabelPosition::LowerRight, true, false),
+        (SeriesLabelPosition::LowerLeft, false, false),
+        (SeriesLabelPosition::UpperRight, true, true),
+        (SeriesLabelPosition::UpperLeft, false, true),
+    ]
+    .into_iter()
+    .min_by_key(|&(_, right, upper)| covered(right, upper))
+    .map(|(pos, _, _)| pos)
+    .unwrap_or(SeriesLabelPosition::LowerRight)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn cell(values: &[f64]) -> BoxCell {
+        BoxCell {
+            label: vec!["x".into()],
+            color: BLACK,
+            values: values.to_vec(),
+        }
+    }
+
+    #[test]
+    fn box_legend_avoids_the_dots() {
+        let pos = |cells: &[BoxCell]| emptiest_corner(cells, (0.0, 100.0));
+        // Low dots on the right (an unsolved cell last), nothing low on the left.
+        let right_low = [
+            cell(&[100.0]),
+            cell(&[100.0]),
+            cell(&[100.0]),
+            cell(&[100.0]),
+            cell(&[2.0, 5.0]),
+        ];
+        assert_eq!(pos(&right_low), SeriesLabelPosition::LowerLeft);
+        // Low dots everywhere at the bottom, none at the top right.
+        let all_low = [cell(&[1.0]), cell(&[3.0]), cell(&[50.0]), cell(&[4.0])];
+        assert_eq!(pos(&all_low), SeriesLabelPosition::UpperRight);
+        // Nothing in the way: the default corner.
+        assert_eq!(pos(&[cell(&[50.0])]), SeriesLabelPosition::LowerRight);
+    }
 
     #[test]
     fn moving_average_is_trailing() {
