@@ -46,6 +46,7 @@ pub struct LinePanel {
     /// Vertical markers `(x, label)` (stage starts).
     pub marks: Vec<(f64, String)>,
     pub y_range: YRange,
+    /// Preferred legend corner; another is used when data would be hidden under it.
     pub legend: SeriesLabelPosition,
     /// Shown instead of the chart when there are no points.
     pub empty: String,
@@ -346,7 +347,7 @@ fn draw_line_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &LinePa
     }
     chart
         .configure_series_labels()
-        .position(p.legend.clone())
+        .position(line_legend_corner(p, (x0, x1), (y0, y1)))
         .label_font(("sans-serif", 13))
         .background_style(WHITE.mix(0.85))
         .border_style(RGBColor(180, 180, 180))
@@ -474,7 +475,7 @@ fn draw_box_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BoxPane
     if p.rules.iter().any(|r| !r.label.is_empty()) {
         chart
             .configure_series_labels()
-            .position(emptiest_corner(&p.cells, (y0, y1)))
+            .position(box_legend_corner(&p.cells, (y0, y1)))
             .label_font(("sans-serif", 13))
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(180, 180, 180))
@@ -484,33 +485,65 @@ fn draw_box_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BoxPane
     Ok(())
 }
 
-/// The corner of a box-plot panel with the fewest episode dots under the legend, so the legend
-/// hides as little data as possible (ties go to the first corner listed). The legend covers
-/// about the outermost 3 cells and 15 % of the height.
-fn emptiest_corner(cells: &[BoxCell], (y0, y1): (f64, f64)) -> SeriesLabelPosition {
-    let n = cells.len();
-    let band = 0.15 * (y1 - y0);
-    let covered = |right: bool, upper: bool| -> usize {
-        let near: Vec<&BoxCell> = if right {
-            cells.iter().rev().take(3).collect()
-        } else {
-            cells.iter().take(3.min(n)).collect()
+/// The legend corner that hides the fewest data points. `points` are in panel units (both axes
+/// scaled to [0, 1]); the legend is taken to cover `size` = (width, height) of the panel from
+/// its corner. Ties go to `preferred`, then lower right, lower left, upper right, upper left.
+fn emptiest_corner(
+    points: impl Iterator<Item = (f64, f64)> + Clone,
+    size: (f64, f64),
+    preferred: SeriesLabelPosition,
+) -> SeriesLabelPosition {
+    use SeriesLabelPosition::{LowerLeft, LowerRight, UpperLeft, UpperRight};
+    let (w, h) = size;
+    let covered = |pos: &SeriesLabelPosition| -> usize {
+        let (right, upper) = match pos {
+            LowerRight => (true, false),
+            LowerLeft => (false, false),
+            UpperRight => (true, true),
+            _ => (false, true),
         };
-        near.iter()
-            .flat_map(|c| c.values.iter())
-            .filter(|&&v| if upper { v >= y1 - band } else { v <= y0 + band })
+        points
+            .clone()
+            .filter(|&(x, y)| {
+                let in_x = if right { x >= 1.0 - w } else { x <= w };
+                let in_y = if upper { y >= 1.0 - h } else { y <= h };
+                in_x && in_y
+            })
             .count()
     };
-    [
-        (SeriesLabelPosition::LowerRight, true, false),
-        (SeriesLabelPosition::LowerLeft, false, false),
-        (SeriesLabelPosition::UpperRight, true, true),
-        (SeriesLabelPosition::UpperLeft, false, true),
-    ]
-    .into_iter()
-    .min_by_key(|&(_, right, upper)| covered(right, upper))
-    .map(|(pos, _, _)| pos)
-    .unwrap_or(SeriesLabelPosition::LowerRight)
+    let mut order = vec![preferred];
+    for c in [LowerRight, LowerLeft, UpperRight, UpperLeft] {
+        if !order.contains(&c) {
+            order.push(c);
+        }
+    }
+    // min_by_key keeps the first of equal keys: the preference order.
+    order.into_iter().min_by_key(covered).unwrap_or(LowerRight)
+}
+
+/// [`emptiest_corner`] for a box panel: each episode dot at its cell's x; the legend spans
+/// about 3 cells and 15 % of the height.
+fn box_legend_corner(cells: &[BoxCell], (y0, y1): (f64, f64)) -> SeriesLabelPosition {
+    let n = cells.len().max(1) as f64;
+    let span = (y1 - y0).max(f64::MIN_POSITIVE);
+    let points = cells
+        .iter()
+        .enumerate()
+        .flat_map(move |(i, c)| c.values.iter().map(move |&v| ((i as f64 + 0.5) / n, (v - y0) / span)));
+    emptiest_corner(points, (3.0 / n, 0.15), SeriesLabelPosition::LowerRight)
+}
+
+/// [`emptiest_corner`] for a line panel: the raw points of every line; the legend spans about
+/// a quarter of the width and one text row per entry. `p.legend` wins ties.
+fn line_legend_corner(p: &LinePanel, (x0, x1): (f64, f64), (y0, y1): (f64, f64)) -> SeriesLabelPosition {
+    let (sx, sy) = ((x1 - x0).max(f64::MIN_POSITIVE), (y1 - y0).max(f64::MIN_POSITIVE));
+    let points = p
+        .lines
+        .iter()
+        .flat_map(|l| l.points.iter())
+        .map(move |&(x, y)| ((x - x0) / sx, (y - y0) / sy));
+    let rows = (p.lines.len() + p.rules.iter().filter(|r| !r.label.is_empty()).count()) as f64;
+    emptiest_corner(points, (0.28, 0.04 + 0.07 * rows), p.legend.clone())
 }
 
 #[cfg(test)]
@@ -527,21 +560,43 @@ mod tests {
 
     #[test]
     fn box_legend_avoids_the_dots() {
-        let pos = |cells: &[BoxCell]| emptiest_corner(cells, (0.0, 100.0));
+        use SeriesLabelPosition::*;
+        let pos = |cells: &[BoxCell]| box_legend_corner(cells, (0.0, 100.0));
         // Low dots on the right (an unsolved cell last), nothing low on the left.
-        let right_low = [
-            cell(&[100.0]),
-            cell(&[100.0]),
-            cell(&[100.0]),
-            cell(&[100.0]),
-            cell(&[2.0, 5.0]),
-        ];
-        assert_eq!(pos(&right_low), SeriesLabelPosition::LowerLeft);
+        let mut right_low: Vec<BoxCell> = (0..6).map(|_| cell(&[100.0])).collect();
+        right_low.push(cell(&[2.0, 5.0]));
+        assert_eq!(pos(&right_low), LowerLeft);
         // Low dots everywhere at the bottom, none at the top right.
         let all_low = [cell(&[1.0]), cell(&[3.0]), cell(&[50.0]), cell(&[4.0])];
-        assert_eq!(pos(&all_low), SeriesLabelPosition::UpperRight);
+        assert_eq!(pos(&all_low), UpperRight);
         // Nothing in the way: the default corner.
-        assert_eq!(pos(&[cell(&[50.0])]), SeriesLabelPosition::LowerRight);
+        assert_eq!(pos(&[cell(&[50.0])]), LowerRight);
+    }
+
+    #[test]
+    fn line_legend_prefers_its_corner_unless_data_is_there() {
+        use SeriesLabelPosition::*;
+        let panel = |pts: Vec<(f64, f64)>| LinePanel {
+            title: String::new(),
+            x_label: String::new(),
+            y_label: String::new(),
+            lines: vec![Line {
+                label: "a".into(),
+                color: BLACK,
+                points: pts,
+            }],
+            rules: vec![],
+            marks: vec![],
+            y_range: YRange::Auto,
+            legend: UpperRight,
+            empty: String::new(),
+        };
+        // A curve low on the right: the preferred upper right is free.
+        let low = panel((0..100).map(|i| (i as f64, 10.0)).collect());
+        assert_eq!(line_legend_corner(&low, (0.0, 100.0), (0.0, 100.0)), UpperRight);
+        // A curve that ends high on the right: go elsewhere (lower right is free).
+        let rising = panel((0..100).map(|i| (i as f64, i as f64)).collect());
+        assert_eq!(line_legend_corner(&rising, (0.0, 100.0), (0.0, 100.0)), LowerRight);
     }
 
     #[test]
