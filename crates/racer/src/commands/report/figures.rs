@@ -217,6 +217,25 @@ fn draw_empty<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, no
     Ok(())
 }
 
+/// The series legend of a panel, in one style for every figure.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<
+        'a,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    position: SeriesLabelPosition,
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font(("sans-serif", 13))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .draw()
+        .map_err(de)
+}
+
 fn draw_rules<'a, DB: DrawingBackend + 'a>(
     chart: &mut ChartContext<
         'a,
@@ -345,15 +364,7 @@ fn draw_line_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &LinePa
                 .map_err(de)?;
         }
     }
-    chart
-        .configure_series_labels()
-        .position(line_legend_corner(p, (x0, x1), (y0, y1)))
-        .label_font(("sans-serif", 13))
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
-        .draw()
-        .map_err(de)?;
-    Ok(())
+    draw_legend(&mut chart, line_legend_corner(p, (x0, x1), (y0, y1)))
 }
 
 /// `(min, q1, median, q3, max)` with linear interpolation between order statistics.
@@ -473,14 +484,7 @@ fn draw_box_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BoxPane
         }
     }
     if p.rules.iter().any(|r| !r.label.is_empty()) {
-        chart
-            .configure_series_labels()
-            .position(box_legend_corner(&p.cells, (y0, y1)))
-            .label_font(("sans-serif", 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .draw()
-            .map_err(de)?;
+        draw_legend(&mut chart, box_legend_corner(&p.cells, (y0, y1)))?;
     }
     Ok(())
 }
