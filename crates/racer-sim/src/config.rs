@@ -57,6 +57,14 @@ pub enum ConfigError {
     Invalid { field: String, message: String },
 }
 
+/// Most obstacles (`number_of_obstacles` or `object_positions` entries) a config may ask for.
+pub const MAX_OBSTACLES: usize = 50;
+/// Most bot cars a config may ask for.
+pub const MAX_BOT_CARS: usize = 20;
+/// Largest config file [`EnvConfig::from_toml_file`] reads: configs are a few kB, and a
+/// path to the wrong file (a log, a device) should fail fast instead of filling memory.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
 fn bad(field: &str, message: impl Into<String>) -> ConfigError {
     ConfigError::Invalid {
         field: field.to_string(),
@@ -331,11 +339,30 @@ impl std::str::FromStr for RaceType {
 impl EnvConfig {
     /// Reads a TOML file holding just the environment table's keys.
     pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
+        use std::io::Read;
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        let io = |source| ConfigError::Io {
             file: file.clone(),
             source,
-        })?;
+        };
+        let parse = |message: &str| ConfigError::Parse {
+            file: file.clone(),
+            message: message.to_string(),
+        };
+        // Devices and pipes never end (opening a pipe blocks), so look before opening.
+        if !std::fs::metadata(path).map_err(io)?.is_file() {
+            return Err(parse("not a regular file"));
+        }
+        let f = std::fs::File::open(path).map_err(io)?;
+        let mut bytes = Vec::new();
+        f.take(MAX_CONFIG_BYTES + 1).read_to_end(&mut bytes).map_err(io)?;
+        if bytes.len() as u64 > MAX_CONFIG_BYTES {
+            return Err(parse(&format!(
+                "larger than {} kB; an environment config is a few kB of TOML",
+                MAX_CONFIG_BYTES >> 10
+            )));
+        }
+        let text = String::from_utf8(bytes).map_err(|_| parse("not UTF-8 text"))?;
         Self::from_toml_str(&text, &file)
     }
 
@@ -429,10 +456,32 @@ impl EnvConfig {
                 ),
             ));
         }
-        if self.number_of_obstacles > 50 || self.number_of_bot_cars > 20 {
+        if self.number_of_obstacles > MAX_OBSTACLES {
             return Err(bad(
-                "number_of_obstacles / number_of_bot_cars",
-                "at most 50 obstacles and 20 bot cars fit on a DeepRacer track",
+                "number_of_obstacles",
+                format!(
+                    "{} is more than the {MAX_OBSTACLES} obstacles that fit on a DeepRacer track",
+                    self.number_of_obstacles
+                ),
+            ));
+        }
+        if self.number_of_bot_cars > MAX_BOT_CARS {
+            return Err(bad(
+                "number_of_bot_cars",
+                format!(
+                    "{} is more than the {MAX_BOT_CARS} bot cars that fit on a DeepRacer track",
+                    self.number_of_bot_cars
+                ),
+            ));
+        }
+        // The positions replace the count, so they need the same bound.
+        if self.object_positions.len() > MAX_OBSTACLES {
+            return Err(bad(
+                "object_positions",
+                format!(
+                    "{} entries; at most {MAX_OBSTACLES} obstacles fit on a DeepRacer track",
+                    self.object_positions.len()
+                ),
             ));
         }
         for (i, p) in self.object_positions.iter().enumerate() {
@@ -630,11 +679,50 @@ speed_time_constant = 0.0
             ("[car]\nsubsteps = 0", "car"),
             ("[lidar]\nlayout = \"spiral\"", "lidar.layout"),
             ("start_position = 1.0", "start_position"),
+            ("NUMBER_OF_OBSTACLES = 51", "number_of_obstacles"),
+            ("number_of_bot_cars = 21", "number_of_bot_cars"),
+            ("number_of_obstacles = 18446744073709551616", "number_of_obstacles"),
+            ("bot_car_speed = nan", "bot_car_speed"),
+            ("bot_car_speed = inf", "bot_car_speed"),
+            ("BOT_CAR_SPEED = -inf", "bot_car_speed"),
+            ("[camera]\nwidth = 100000", "camera"),
+            ("[camera]\nheight = 0", "camera"),
+            ("[camera]\nhfov = nan", "camera"),
+            ("[lidar]\nmin_range = 2.0\nmax_range = 1.0", "lidar"),
+            ("[lidar]\nmax_range = inf", "lidar"),
+            ("step_seconds = 0.0", "step_seconds"),
+            ("immobilized_steps = 0", "immobilized_steps"),
+            ("[car]\nmax_speed = nan", "car"),
         ];
         for (text, field) in cases {
             let e = EnvConfig::from_toml_str(text, "bad.toml").unwrap_err().to_string();
             assert!(e.contains("bad.toml") && e.contains(field), "{text}: {e}");
         }
+    }
+
+    #[test]
+    fn object_position_lists_are_bounded() {
+        let list = vec!["\"0.5,1\""; MAX_OBSTACLES + 1].join(", ");
+        let e = EnvConfig::from_toml_str(&format!("OBJECT_POSITIONS = [{list}]"), "many.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("many.toml") && e.contains("object_positions") && e.contains("51 entries"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn config_files_that_are_not_configs_fail_fast() {
+        let e = EnvConfig::from_toml_file(Path::new("/dev/zero"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/dev/zero") && e.contains("not a regular file"), "{e}");
+        let path = std::env::temp_dir().join(format!("racer-config-{}.toml", std::process::id()));
+        std::fs::write(&path, vec![b'#'; MAX_CONFIG_BYTES as usize + 1]).unwrap();
+        let e = EnvConfig::from_toml_file(&path).unwrap_err().to_string();
+        std::fs::remove_file(&path).unwrap();
+        assert!(e.contains("racer-config") && e.contains("larger than 1024 kB"), "{e}");
     }
 
     #[test]

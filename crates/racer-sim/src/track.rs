@@ -7,6 +7,13 @@
 //! The semantics follow the simapp's `markov/track_geom/track_data.py` (shapely `LinearRing`s):
 //! see `shared/reference/deepracer_sim_facts.md` §1–§2 for the sources. A [`Track`] is one
 //! driving direction; [`Track::reversed`] gives the other (rows reversed, as the simapp does).
+//!
+//! A file is user input, so loading bounds its cost and refuses what cannot be a track, each
+//! refusal a [`TrackError::Invalid`] naming the file, the row and the limit: more than
+//! [`MAX_ROWS`] rows, a coordinate beyond ±[`MAX_COORDINATE`] m, a road narrower than
+//! [`MIN_TRACK_WIDTH`] m, fewer than 3 distinct points, an open loop, crossing borders.
+//! The lookup grids behind [`TrackLine::project`] and [`Track::on_road`] have capped cell
+//! counts, so a large track gets coarser cells (the answers stay exact), not a huge grid.
 
 use crate::geometry::{point_in_ring, segment_dist_sq, segment_param, segments_cross, signed_area, Vec2};
 use std::path::Path;
@@ -26,6 +33,28 @@ pub enum TrackError {
     #[error("unknown track {name:?}; built-in tracks are: {known}")]
     UnknownBuiltin { name: String, known: String },
 }
+
+/// Largest absolute coordinate a track file may hold, metres. The 127 simapp tracks lie
+/// within ±20.1 m and span at most 24.1 m; 1e4 m leaves room for any custom track, while a
+/// value beyond it is almost always a unit mistake (millimetres) or corrupt data. Bounding
+/// the coordinates also bounds the grids' cell arithmetic and keeps f64 resolution at the
+/// borders below 2e-12 m.
+pub const MAX_COORDINATE: f64 = 1e4;
+
+/// Narrowest road accepted, metres, measured as the gap between the inner and outer border.
+/// The narrowest of the 127 simapp tracks is 0.596 m (most are 1.067 m); below 0.3 m the
+/// 0.196 m-wide car has under 5 cm either side, which only a broken or degenerate file gives.
+pub const MIN_TRACK_WIDTH: f64 = 0.3;
+
+/// Most rows a track file may have. The simapp tracks have at most 401; the border checks
+/// are quadratic in the worst case, so an absurd row count is refused rather than left to
+/// run for minutes. 10 000 rows is a waypoint every 6 mm on a 60 m track.
+pub const MAX_ROWS: usize = 10_000;
+
+/// Largest track file [`Track::from_path`] reads, bytes: far above what [`MAX_ROWS`] rows
+/// take as `.npy` (480 kB) or generously formatted CSV, and small enough that pointing
+/// `world_name` at the wrong file fails fast.
+pub const MAX_FILE_BYTES: u64 = 16 << 20;
 
 fn invalid(file: &str, problem: impl Into<String>) -> TrackError {
     TrackError::Invalid {
@@ -84,8 +113,10 @@ pub struct TrackLine {
 /// A uniform grid over a line's neighbourhood listing, for each cell, every segment that can
 /// be the nearest one to some point of the cell. A point in cell c is at most `h` (the
 /// half-diagonal) from c's centre, so a segment whose distance to the centre exceeds the
-/// smallest one by more than 2h can never be nearest there. Queries outside the grid fall
-/// back to scanning every segment; either way the answer is the exact brute-force one.
+/// smallest one by more than 2h can never be nearest there. Queries outside the grid, or in
+/// a cell left without a list by the memory budget, scan every segment; either way the
+/// answer is the exact brute-force one. Cells grow beyond `CELL` when a track is so large
+/// or so finely sampled that the default would cost too much to build.
 #[derive(Debug, Clone)]
 struct SegmentGrid {
     origin: Vec2,
@@ -100,35 +131,105 @@ struct SegmentGrid {
 impl SegmentGrid {
     const CELL: f64 = 0.2;
     const MARGIN: f64 = 1.5;
+    /// Most (cell, segment) distances a build may compute. The simapp tracks need at most
+    /// 3.4 million at the default cell size; beyond the budget the cells grow, which only
+    /// lengthens the candidate lists (the answers stay exact).
+    const MAX_WORK: f64 = 2e7;
+    /// Most candidate entries over all cells (4 bytes each). The simapp tracks need at most
+    /// 130 000; a long loop of dense waypoints can put most segments in every inner cell.
+    const MAX_CANDIDATES: usize = 1 << 21;
+    /// Most cells, whatever the segment count: every cell costs a few distance evaluations
+    /// even for a handful of segments. The simapp tracks need at most 11 400.
+    const MAX_CELLS: f64 = (1u32 << 16) as f64;
+
+    /// A grid with no cells: every query scans all segments.
+    fn empty() -> Self {
+        SegmentGrid {
+            origin: Vec2::ZERO,
+            cell: 1.0,
+            nx: 0,
+            ny: 0,
+            starts: vec![0],
+            segs: Vec::new(),
+        }
+    }
 
     fn build(pts: &[Vec2]) -> Self {
-        let mut lo = Vec2::new(f64::INFINITY, f64::INFINITY);
-        let mut hi = Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
-        for p in pts {
-            lo = Vec2::new(lo.x.min(p.x), lo.y.min(p.y));
-            hi = Vec2::new(hi.x.max(p.x), hi.y.max(p.y));
+        Self::build_capped(pts, Self::MAX_CANDIDATES)
+    }
+
+    fn build_capped(pts: &[Vec2], max_candidates: usize) -> Self {
+        let nseg = pts.len().saturating_sub(1);
+        let Some((lo, hi)) = grid_bounds(pts.iter()) else {
+            return Self::empty();
+        };
+        if nseg == 0 {
+            return Self::empty();
         }
         let origin = Vec2::new(lo.x - Self::MARGIN, lo.y - Self::MARGIN);
-        let cell = Self::CELL;
-        let nx = ((hi.x - lo.x + 2.0 * Self::MARGIN) / cell).ceil() as usize + 1;
-        let ny = ((hi.y - lo.y + 2.0 * Self::MARGIN) / cell).ceil() as usize + 1;
+        let (w, h) = (hi.x - lo.x + 2.0 * Self::MARGIN, hi.y - lo.y + 2.0 * Self::MARGIN);
+        let max_cells = (Self::MAX_WORK / nseg as f64).clamp(1.0, Self::MAX_CELLS);
+        let Some((cell, nx, ny)) = grid_dims(Self::CELL, w, h, 1, max_cells) else {
+            return Self::empty();
+        };
         let h = 0.5 * cell * std::f64::consts::SQRT_2;
-        let nseg = pts.len() - 1;
+        // Runs of CHUNK segments with their bounding boxes: the distance to a box bounds the
+        // distance to its segments from below, so most runs are skipped whole.
+        const CHUNK: usize = 8;
+        let chunks: Vec<(usize, usize, Vec2, Vec2)> = (0..nseg)
+            .step_by(CHUNK)
+            .map(|s| {
+                let e = (s + CHUNK).min(nseg);
+                let (mut lo, mut hi) = (pts[s], pts[s]);
+                for p in &pts[s + 1..=e] {
+                    lo = Vec2::new(lo.x.min(p.x), lo.y.min(p.y));
+                    hi = Vec2::new(hi.x.max(p.x), hi.y.max(p.y));
+                }
+                (s, e, lo, hi)
+            })
+            .collect();
+        let mut lower = vec![0.0; chunks.len()];
         let mut starts = Vec::with_capacity(nx * ny + 1);
         let mut segs = Vec::new();
-        let mut d = vec![0.0; nseg];
         for j in 0..ny {
             for i in 0..nx {
                 starts.push(segs.len() as u32);
                 let c = Vec2::new(origin.x + (i as f64 + 0.5) * cell, origin.y + (j as f64 + 0.5) * cell);
-                let mut m = f64::INFINITY;
-                for (k, dk) in d.iter_mut().enumerate() {
-                    *dk = segment_dist_sq(c, pts[k], pts[k + 1]).sqrt();
-                    m = m.min(*dk);
+                let mut nearest = 0;
+                for (k, &(_, _, lo, hi)) in chunks.iter().enumerate() {
+                    let dx = (lo.x - c.x).max(c.x - hi.x).max(0.0);
+                    let dy = (lo.y - c.y).max(c.y - hi.y).max(0.0);
+                    lower[k] = dx * dx + dy * dy;
+                    if lower[k] < lower[nearest] {
+                        nearest = k;
+                    }
+                }
+                // The exact smallest squared distance, starting from the nearest box.
+                let mut m2 = f64::INFINITY;
+                for k in std::iter::once(nearest).chain(0..chunks.len()) {
+                    if lower[k] < m2 {
+                        let (s, e, _, _) = chunks[k];
+                        for q in s..e {
+                            m2 = m2.min(segment_dist_sq(c, pts[q], pts[q + 1]));
+                        }
+                    }
                 }
                 // 1e-9 absorbs rounding in the distances.
-                let bound = m + 2.0 * h + 1e-9;
-                segs.extend((0..nseg).filter(|&k| d[k] <= bound).map(|k| k as u32));
+                let bound = m2.sqrt() + 2.0 * h + 1e-9;
+                let cell_start = segs.len();
+                for (k, &(s, e, _, _)) in chunks.iter().enumerate() {
+                    if lower[k] <= bound * bound {
+                        segs.extend(
+                            (s..e)
+                                .filter(|&q| segment_dist_sq(c, pts[q], pts[q + 1]).sqrt() <= bound)
+                                .map(|q| q as u32),
+                        );
+                    }
+                }
+                // Past the budget a cell keeps no list (an empty list means "scan them all").
+                if segs.len() > max_candidates {
+                    segs.truncate(cell_start);
+                }
             }
         }
         starts.push(segs.len() as u32);
@@ -142,7 +243,8 @@ impl SegmentGrid {
         }
     }
 
-    /// The candidate segments for `p`, or `None` outside the grid.
+    /// The candidate segments for `p`, or `None` outside the grid or where the cell has no
+    /// list (a cell always has its nearest segment, so an empty list can mean "all").
     #[inline]
     fn candidates(&self, p: Vec2) -> Option<&[u32]> {
         let fx = (p.x - self.origin.x) / self.cell;
@@ -155,8 +257,44 @@ impl SegmentGrid {
             return None;
         }
         let k = j * self.nx + i;
-        Some(&self.segs[self.starts[k] as usize..self.starts[k + 1] as usize])
+        let c = &self.segs[self.starts[k] as usize..self.starts[k + 1] as usize];
+        (!c.is_empty()).then_some(c)
     }
+}
+
+/// The bounding box of `pts`, or `None` when a grid over it would be meaningless: no
+/// points, a non-finite coordinate, or one beyond [`MAX_COORDINATE`] (where the grids'
+/// rounding slack would no longer cover f64 rounding). Queries then scan every segment.
+fn grid_bounds<'a>(pts: impl Iterator<Item = &'a Vec2>) -> Option<(Vec2, Vec2)> {
+    let mut lo = Vec2::new(f64::INFINITY, f64::INFINITY);
+    let mut hi = Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for p in pts {
+        if !(p.x.abs() <= MAX_COORDINATE && p.y.abs() <= MAX_COORDINATE) {
+            return None;
+        }
+        lo = Vec2::new(lo.x.min(p.x), lo.y.min(p.y));
+        hi = Vec2::new(hi.x.max(p.x), hi.y.max(p.y));
+    }
+    (lo.x <= hi.x && lo.y <= hi.y).then_some((lo, hi))
+}
+
+/// Cell size and counts for a `w` × `h` m grid with `extra` cells added per axis: `base` m
+/// cells unless that needs more than `max_cells`, else the smallest cells (to 25 %) that fit.
+fn grid_dims(base: f64, w: f64, h: f64, extra: usize, max_cells: f64) -> Option<(f64, usize, usize)> {
+    let counts = |cell: f64| ((w / cell).ceil() + extra as f64, (h / cell).ceil() + extra as f64);
+    let fits = |cell: f64| {
+        let (nx, ny) = counts(cell);
+        nx * ny <= max_cells
+    };
+    let mut cell = base;
+    if !fits(cell) {
+        cell = (w * h / max_cells).sqrt().max(base);
+        while !fits(cell) {
+            cell *= 1.25;
+        }
+    }
+    let (nx, ny) = counts(cell);
+    (cell.is_finite() && nx >= 1.0 && ny >= 1.0).then_some((cell, nx as usize, ny as usize))
 }
 
 /// The closest point of a [`TrackLine`] to a query point.
@@ -351,30 +489,115 @@ struct RoadGrid {
 impl RoadGrid {
     const CELL: f64 = 0.05;
     const MIXED: u8 = 2;
+    /// Most cells (a byte each, built in linear time). The simapp tracks need at most
+    /// 150 000; a bigger track gets bigger cells instead.
+    const MAX_CELLS: f64 = (1u32 << 20) as f64;
 
-    fn build(inner: &TrackLine, outer: &TrackLine) -> Self {
-        let mut lo = Vec2::new(f64::INFINITY, f64::INFINITY);
-        let mut hi = Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
-        for p in outer.points().iter().chain(inner.points()) {
-            lo = Vec2::new(lo.x.min(p.x), lo.y.min(p.y));
-            hi = Vec2::new(hi.x.max(p.x), hi.y.max(p.y));
+    /// A grid with no cells: every query takes the exact test.
+    fn empty() -> Self {
+        RoadGrid {
+            origin: Vec2::ZERO,
+            cell: 1.0,
+            nx: 0,
+            ny: 0,
+            class: Vec::new(),
         }
+    }
+
+    /// Classifies every cell in time linear in the cells, the border crossings of each row
+    /// of cells and the cells each border segment passes near: the inside test runs as one
+    /// scanline per row, and each segment marks its near cells, instead of a polygon test
+    /// and two projections per cell.
+    fn build(inner: &TrackLine, outer: &TrackLine) -> Self {
+        let Some((lo, hi)) = grid_bounds(outer.points().iter().chain(inner.points())) else {
+            return Self::empty();
+        };
         let margin = 0.5;
         let origin = Vec2::new(lo.x - margin, lo.y - margin);
-        let cell = Self::CELL;
-        let nx = ((hi.x - lo.x + 2.0 * margin) / cell).ceil() as usize;
-        let ny = ((hi.y - lo.y + 2.0 * margin) / cell).ceil() as usize;
-        let h = 0.5 * cell * std::f64::consts::SQRT_2 + 1e-9;
-        let mut class = Vec::with_capacity(nx * ny);
+        let (w, h) = (hi.x - lo.x + 2.0 * margin, hi.y - lo.y + 2.0 * margin);
+        let Some((cell, nx, ny)) = grid_dims(Self::CELL, w, h, 0, Self::MAX_CELLS) else {
+            return Self::empty();
+        };
+        let centre_x = |i: usize| origin.x + (i as f64 + 0.5) * cell;
+        let centre_y = |j: usize| origin.y + (j as f64 + 0.5) * cell;
+        // Bit 0: inside the outer ring, bit 1: inside the inner ring, at the cell's centre,
+        // by `point_in_ring`'s rule: edge a–b (a = ring[k], b = ring[k − 1]) counts when
+        // min(a.y, b.y) ≤ y < max(a.y, b.y) and the centre is left of its crossing. Rows
+        // are swept upwards with the edges spanning the current row active, so each row
+        // costs its crossings, not the whole ring.
+        let mut edges: Vec<(f64, f64, Vec2, Vec2, u8)> = Vec::new();
+        for (ring, bit) in [(outer.ring(), 1u8), (inner.ring(), 2u8)] {
+            let mut prev = ring.len() - 1;
+            for (k, &a) in ring.iter().enumerate() {
+                let b = ring[prev];
+                if a.y != b.y {
+                    edges.push((a.y.min(b.y), a.y.max(b.y), a, b, bit));
+                }
+                prev = k;
+            }
+        }
+        edges.sort_by(|p, q| p.0.total_cmp(&q.0));
+        let mut inside = vec![0u8; nx * ny];
+        let (mut active, mut next) = (Vec::new(), 0);
+        let mut xs: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
         for j in 0..ny {
-            for i in 0..nx {
-                let c = Vec2::new(origin.x + (i as f64 + 0.5) * cell, origin.y + (j as f64 + 0.5) * cell);
-                let near = inner.project(c).dist.min(outer.project(c).dist) <= h;
-                class.push(if near {
-                    Self::MIXED
-                } else {
-                    (point_in_ring(c, outer.ring()) && !point_in_ring(c, inner.ring())) as u8
-                });
+            let y = centre_y(j);
+            while next < edges.len() && edges[next].0 <= y {
+                active.push(next);
+                next += 1;
+            }
+            active.retain(|&e| edges[e].1 > y);
+            xs[0].clear();
+            xs[1].clear();
+            for &e in &active {
+                let (_, _, a, b, bit) = edges[e];
+                xs[bit as usize - 1].push(a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y));
+            }
+            for (xs, bit) in xs.iter_mut().zip([1u8, 2u8]) {
+                xs.sort_by(f64::total_cmp);
+                let mut passed = 0;
+                for i in 0..nx {
+                    let x = centre_x(i);
+                    while passed < xs.len() && xs[passed] <= x {
+                        passed += 1;
+                    }
+                    if (xs.len() - passed) % 2 == 1 {
+                        inside[j * nx + i] |= bit;
+                    }
+                }
+            }
+        }
+        let mut class: Vec<u8> = inside.iter().map(|&b| (b == 1) as u8).collect();
+        // A cell is pure only if no border comes within its half-diagonal of the centre.
+        let hd = 0.5 * cell * std::f64::consts::SQRT_2 + 1e-9;
+        let col = |x: f64| ((x - origin.x) / cell - 0.5).clamp(0.0, (nx - 1) as f64);
+        let row = |y: f64| ((y - origin.y) / cell - 0.5).clamp(0.0, (ny - 1) as f64);
+        for line in [inner, outer] {
+            for seg in line.points().windows(2) {
+                let (a, b) = (seg[0], seg[1]);
+                // One cell of slack on every side covers rounding in the index arithmetic.
+                let j0 = row(a.y.min(b.y) - hd).floor() as usize;
+                let j1 = (row(a.y.max(b.y) + hd).ceil() as usize + 1).min(ny - 1);
+                for j in j0.saturating_sub(1)..=j1 {
+                    let y = centre_y(j);
+                    // The part of the segment within hd of this row's centre line.
+                    let (x0, x1) = if a.y == b.y {
+                        (a.x.min(b.x), a.x.max(b.x))
+                    } else {
+                        let ta = ((y - hd - a.y) / (b.y - a.y)).clamp(0.0, 1.0);
+                        let tb = ((y + hd - a.y) / (b.y - a.y)).clamp(0.0, 1.0);
+                        let (xa, xb) = (a.x + ta * (b.x - a.x), a.x + tb * (b.x - a.x));
+                        (xa.min(xb), xa.max(xb))
+                    };
+                    let i0 = (col(x0 - hd).floor() as usize).saturating_sub(1);
+                    let i1 = (col(x1 + hd).ceil() as usize + 1).min(nx - 1);
+                    for i in i0..=i1 {
+                        let c = Vec2::new(centre_x(i), y);
+                        if segment_dist_sq(c, a, b).sqrt() <= hd {
+                            class[j * nx + i] = Self::MIXED;
+                        }
+                    }
+                }
             }
         }
         RoadGrid {
@@ -447,22 +670,42 @@ impl Track {
 
     /// Loads a `.npy` or `.csv` file.
     pub fn from_path(path: &Path, opts: LoadOptions) -> Result<Track, TrackError> {
+        use std::io::Read;
         let file = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| TrackError::Io {
+        let io = |source| TrackError::Io {
             file: file.clone(),
             source,
-        })?;
+        };
+        let ext = path.extension().and_then(|e| e.to_str());
+        if !matches!(ext, Some("npy" | "csv")) {
+            return Err(invalid(&file, "expected a .npy or .csv file"));
+        }
+        // Devices and pipes never end (opening a pipe blocks), so look before opening; a
+        // huge file is not a track either.
+        if !std::fs::metadata(path).map_err(io)?.is_file() {
+            return Err(invalid(&file, "not a regular file"));
+        }
+        let f = std::fs::File::open(path).map_err(io)?;
+        let mut bytes = Vec::new();
+        f.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes).map_err(io)?;
+        if bytes.len() as u64 > MAX_FILE_BYTES {
+            return Err(invalid(
+                &file,
+                format!(
+                    "larger than {} MiB; a track file is at most a few hundred kB",
+                    MAX_FILE_BYTES >> 20
+                ),
+            ));
+        }
         let name = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| file.clone());
-        let rows = match path.extension().and_then(|e| e.to_str()) {
-            Some("npy") => rows_from_npy(&file, &bytes)?,
-            Some("csv") => {
-                let text = String::from_utf8(bytes).map_err(|_| invalid(&file, "not UTF-8 text"))?;
-                rows_from_csv(&file, &text)?
-            }
-            _ => return Err(invalid(&file, "expected a .npy or .csv file")),
+        let rows = if ext == Some("npy") {
+            rows_from_npy(&file, &bytes)?
+        } else {
+            let text = String::from_utf8(bytes).map_err(|_| invalid(&file, "not UTF-8 text"))?;
+            rows_from_csv(&file, &text)?
         };
         Track::from_rows(&name, &file, rows, opts)
     }
@@ -482,11 +725,24 @@ impl Track {
     /// Validates rows (`[cx, cy, ix, iy, ox, oy]`) and builds the forward direction.
     pub fn from_rows(name: &str, file: &str, rows: Vec<[f64; 6]>, opts: LoadOptions) -> Result<Track, TrackError> {
         let file_rows = rows.len();
+        if rows.len() > MAX_ROWS {
+            return Err(too_many_rows(file, &rows.len().to_string()));
+        }
         for (i, r) in rows.iter().enumerate() {
             if let Some(c) = r.iter().position(|v| !v.is_finite()) {
                 return Err(invalid(
                     file,
                     format!("row {i}, column {c}: value {} is not a finite number", r[c]),
+                ));
+            }
+            if let Some(c) = r.iter().position(|v| v.abs() > MAX_COORDINATE) {
+                return Err(invalid(
+                    file,
+                    format!(
+                        "row {i}, column {c}: coordinate {} m is beyond ±{MAX_COORDINATE} m (DeepRacer tracks are \
+                         tens of metres across; is the file in millimetres?)",
+                        r[c]
+                    ),
                 ));
             }
         }
@@ -510,46 +766,88 @@ impl Track {
                 format!("not a closed loop: the last row differs from the first by {gap:.4} m (it must repeat row 0)"),
             ));
         }
+        // Unique centre points of the loop (the closing row repeats row 0); `+ 0.0` makes
+        // -0.0 and 0.0 one point.
+        let mut centres: Vec<(u64, u64)> = rows[..rows.len() - 1]
+            .iter()
+            .map(|r| ((r[0] + 0.0).to_bits(), (r[1] + 0.0).to_bits()))
+            .collect();
+        centres.sort_unstable();
+        centres.dedup();
+        let distinct = centres.len();
+        if distinct < 3 {
+            return Err(invalid(
+                file,
+                format!(
+                    "only {distinct} distinct centre point{}; at least 3 are needed",
+                    if distinct == 1 { "" } else { "s" }
+                ),
+            ));
+        }
+        // `kept[k]` came from file row `row_of[k]`, for errors in the file's own numbering.
         let mut kept: Vec<[f64; 6]> = Vec::with_capacity(rows.len());
-        for r in &rows {
+        let mut row_of: Vec<usize> = Vec::with_capacity(rows.len());
+        for (i, r) in rows.iter().enumerate() {
             let dup = kept.last().is_some_and(|p| p[0] == r[0] && p[1] == r[1]);
             if !(opts.sanitize_waypoints && dup) {
                 kept.push(*r);
+                row_of.push(i);
             }
         }
         // Make the closure exact so every line is a proper ring.
         let n = kept.len();
         kept[n - 1] = kept[0];
-        let distinct = kept[..n - 1]
-            .iter()
-            .enumerate()
-            .filter(|(i, r)| *i == 0 || (r[0], r[1]) != (kept[i - 1][0], kept[i - 1][1]))
-            .count();
-        if distinct < 3 {
-            return Err(invalid(
-                file,
-                format!("only {distinct} distinct centre points; at least 3 are needed"),
-            ));
+        for (k, r) in kept[..n - 1].iter().enumerate() {
+            let w = Vec2::new(r[2], r[3]).dist(Vec2::new(r[4], r[5]));
+            if w < MIN_TRACK_WIDTH {
+                return Err(too_narrow(
+                    file,
+                    row_of[k],
+                    w,
+                    "between its inner and outer border points",
+                ));
+            }
         }
         let col = |k: usize| -> Vec<Vec2> { kept.iter().map(|r| Vec2::new(r[2 * k], r[2 * k + 1])).collect() };
         let (center, inner, outer) = (col(0), col(1), col(2));
         for (label, line) in [("inner border", &inner), ("outer border", &outer)] {
-            if let Some((i, j)) = first_self_crossing(line) {
+            if let Some((i, j)) = first_crossing(line, line, true) {
                 return Err(invalid(
                     file,
-                    format!("the {label} crosses itself (segments {i} and {j})"),
+                    format!(
+                        "the {label} crosses itself (segments {i} and {j}, from rows {} and {})",
+                        row_of[i], row_of[j]
+                    ),
                 ));
             }
         }
-        if let Some((i, j)) = first_crossing_between(&inner, &outer) {
+        if let Some((i, j)) = first_crossing(&inner, &outer, false) {
             return Err(invalid(
                 file,
-                format!("the inner and outer borders cross (inner segment {i}, outer segment {j})"),
+                format!(
+                    "the inner and outer borders cross (inner segment {i}, outer segment {j}, from rows {} and {})",
+                    row_of[i], row_of[j]
+                ),
             ));
         }
         let track = Track::build(name, false, center, inner, outer, file_rows);
         if track.center.length() <= 0.0 {
             return Err(invalid(file, "the centreline has zero length"));
+        }
+        // The borders do not cross, so their closest approach is from a vertex of one to the
+        // other: this is the road's narrowest width, wherever it is.
+        let pairs = track.inner.points().iter().zip(track.outer.points());
+        for (k, (&i, &o)) in pairs.take(n - 1).enumerate() {
+            let to_outer = track.outer.project(i).dist;
+            let to_inner = track.inner.project(o).dist;
+            let (w, which) = if to_outer <= to_inner {
+                (to_outer, "from its inner border point to the outer border")
+            } else {
+                (to_inner, "from its outer border point to the inner border")
+            };
+            if w < MIN_TRACK_WIDTH {
+                return Err(too_narrow(file, row_of[k], w, which));
+            }
         }
         Ok(track)
     }
@@ -734,33 +1032,192 @@ pub fn find_prev_next(ndists: &[f64], x: f64) -> [usize; 2] {
     [prev, next]
 }
 
-fn first_self_crossing(pts: &[Vec2]) -> Option<(usize, usize)> {
-    let n = pts.len() - 1; // segments
-    for i in 0..n {
-        for j in (i + 2)..n {
-            if i == 0 && j == n - 1 {
-                continue; // adjacent through the closing vertex
+/// The lowest pair `(i, j)` of a segment `a[i]–a[i+1]` and a segment `b[j]–b[j+1]` that
+/// properly cross; with `same` (`a` is `b`), pairs with `i < j` that share no vertex. A
+/// sweep over the segments' x extents tests only pairs whose bounding boxes overlap, so a
+/// real track costs about n log n instead of n².
+fn first_crossing(a: &[Vec2], b: &[Vec2], same: bool) -> Option<(usize, usize)> {
+    #[derive(Clone, Copy)]
+    struct Seg {
+        line: u8,
+        idx: usize,
+        lo: Vec2,
+        hi: Vec2,
+    }
+    let segs_of = |pts: &[Vec2], line: u8| -> Vec<Seg> {
+        pts.windows(2)
+            .enumerate()
+            .map(|(idx, w)| Seg {
+                line,
+                idx,
+                lo: Vec2::new(w[0].x.min(w[1].x), w[0].y.min(w[1].y)),
+                hi: Vec2::new(w[0].x.max(w[1].x), w[0].y.max(w[1].y)),
+            })
+            .collect()
+    };
+    let mut segs = segs_of(a, 0);
+    if !same {
+        segs.extend(segs_of(b, 1));
+    }
+    segs.sort_by(|p, q| p.lo.x.total_cmp(&q.lo.x));
+    let last = a.len().saturating_sub(2); // the last segment of `a`
+    let mut best: Option<(usize, usize)> = None;
+    for (k, p) in segs.iter().enumerate() {
+        for q in &segs[k + 1..] {
+            if q.lo.x > p.hi.x {
+                break;
             }
-            if segments_cross(pts[i], pts[i + 1], pts[j], pts[j + 1]) {
-                return Some((i, j));
+            if q.lo.y > p.hi.y || q.hi.y < p.lo.y || (!same && p.line == q.line) {
+                continue;
+            }
+            // (i, j): i indexes `a`; in the same line, i < j.
+            let (i, j) = if same {
+                (p.idx.min(q.idx), p.idx.max(q.idx))
+            } else if p.line == 0 {
+                (p.idx, q.idx)
+            } else {
+                (q.idx, p.idx)
+            };
+            // Neighbours share a vertex, the first and last through the closing one.
+            if same && (j < i + 2 || (i == 0 && j == last)) {
+                continue;
+            }
+            if best.is_some_and(|bst| bst <= (i, j)) {
+                continue;
+            }
+            if segments_cross(a[i], a[i + 1], b[j], b[j + 1]) {
+                best = Some((i, j));
             }
         }
     }
-    None
+    best
 }
 
-fn first_crossing_between(a: &[Vec2], b: &[Vec2]) -> Option<(usize, usize)> {
-    for i in 0..a.len() - 1 {
-        for j in 0..b.len() - 1 {
-            if segments_cross(a[i], a[i + 1], b[j], b[j + 1]) {
-                return Some((i, j));
+fn too_many_rows(file: &str, count: &str) -> TrackError {
+    invalid(
+        file,
+        format!("{count} rows; at most {MAX_ROWS} are accepted (the simapp tracks have under 500)"),
+    )
+}
+
+fn too_narrow(file: &str, row: usize, width: f64, how: &str) -> TrackError {
+    invalid(
+        file,
+        format!("row {row}: the road is only {width:.3e} m wide there ({how}); at least {MIN_TRACK_WIDTH} m is needed"),
+    )
+}
+
+/// numpy's own default `max_header_size`: it writes headers of about 128 bytes and refuses
+/// to parse longer ones than this without being told to.
+const NPY_MAX_HEADER: usize = 10_000;
+
+/// Checks what npyz trusts in a `.npy` header before it parses it: it allocates the header
+/// length it reads, parses the text recursively, and multiplies the shape's dimensions
+/// unchecked (a panic in debug builds). Bytes without the magic are left to npyz's errors.
+fn check_npy_header(file: &str, bytes: &[u8]) -> Result<(), TrackError> {
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Ok(());
+    }
+    let (len, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
+        _ => return Ok(()),
+    };
+    if len > NPY_MAX_HEADER {
+        return Err(invalid(
+            file,
+            format!("the .npy header claims {len} bytes; numpy writes about 128 and at most {NPY_MAX_HEADER} are read"),
+        ));
+    }
+    let Some(text) = bytes.get(start..start + len) else {
+        return Err(invalid(
+            file,
+            format!(
+                "truncated .npy file: the header claims {len} bytes but only {} follow",
+                bytes.len() - start
+            ),
+        ));
+    };
+    let (mut depth, mut max_depth, mut quote, mut escaped) = (0usize, 0usize, None, false);
+    for &c in text {
+        match quote {
+            Some(_) if escaped => escaped = false,
+            Some(_) if c == b'\\' => escaped = true,
+            Some(q) if c == q => quote = None,
+            Some(_) => {}
+            None => match c {
+                b'\'' | b'"' => quote = Some(c),
+                b'(' | b'[' | b'{' => {
+                    depth += 1;
+                    max_depth = max_depth.max(depth);
+                }
+                b')' | b']' | b'}' => depth = depth.saturating_sub(1),
+                _ => {}
+            },
+        }
+    }
+    // A float array's header nests two deep; record dtypes a few more.
+    if max_depth > 8 {
+        return Err(invalid(
+            file,
+            format!("the .npy header nests brackets {max_depth} deep; expected a plain dict such as {{'descr': '<f8', 'fortran_order': False, 'shape': (112, 6)}}"),
+        ));
+    }
+    for key in [&b"'shape'"[..], &b"\"shape\""[..]] {
+        let mut from = 0;
+        while let Some(at) = find(&text[from..], key) {
+            from += at + key.len();
+            let rest = &text[from..];
+            let Some(open) = rest.iter().position(|&c| !(c.is_ascii_whitespace() || c == b':')) else {
+                break;
+            };
+            if !matches!(rest[open], b'(' | b'[') {
+                continue;
+            }
+            let Some(close) = rest[open..].iter().position(|&c| matches!(c, b')' | b']')) else {
+                break;
+            };
+            let dims = &rest[open + 1..open + close];
+            let mut elements: Option<u64> = Some(1);
+            for d in String::from_utf8_lossy(dims).split(',') {
+                let d: String = d
+                    .trim()
+                    .trim_end_matches(['L', 'l'])
+                    .chars()
+                    .filter(|&c| c != '_')
+                    .collect();
+                if d.is_empty() {
+                    continue;
+                }
+                // Zero dimensions still enter npyz's stride products, so count them as 1.
+                elements = match d.parse::<u64>() {
+                    Ok(v) => elements.and_then(|e| e.checked_mul(v.max(1))),
+                    Err(_) => None,
+                };
+            }
+            if elements.is_none() {
+                return Err(invalid(
+                    file,
+                    format!(
+                        "the .npy shape ({}) is not a tuple of integers with a representable product; expected (N, 6)",
+                        String::from_utf8_lossy(dims).chars().take(80).collect::<String>()
+                    ),
+                ));
             }
         }
     }
-    None
+    Ok(())
+}
+
+fn find(haystack: &[u8], needle: &[u8]) -> Option<usize> {
+    haystack.windows(needle.len()).position(|w| w == needle)
 }
 
 fn rows_from_npy(file: &str, bytes: &[u8]) -> Result<Vec<[f64; 6]>, TrackError> {
+    check_npy_header(file, bytes)?;
     let npy = npyz::NpyFile::new(bytes).map_err(|e| invalid(file, format!("not a readable .npy file: {e}")))?;
     let shape = npy.shape().to_vec();
     if shape.len() != 2 || shape[1] != 6 {
@@ -769,6 +1226,9 @@ fn rows_from_npy(file: &str, bytes: &[u8]) -> Result<Vec<[f64; 6]>, TrackError> 
             format!("array shape is {shape:?}; expected (N, 6): center x,y | inner x,y | outer x,y"),
         ));
     }
+    if shape[0] > MAX_ROWS as u64 {
+        return Err(too_many_rows(file, &shape[0].to_string()));
+    }
     if npy.order() == npyz::Order::Fortran {
         return Err(invalid(
             file,
@@ -776,20 +1236,42 @@ fn rows_from_npy(file: &str, bytes: &[u8]) -> Result<Vec<[f64; 6]>, TrackError> 
         ));
     }
     let dtype = npy.dtype();
-    let values: Vec<f64> = if dtype == <f64 as npyz::AutoSerialize>::default_dtype() {
-        npy.into_vec::<f64>()
-            .map_err(|e| invalid(file, format!("cannot read f64 data: {e}")))?
-    } else if dtype == <f32 as npyz::AutoSerialize>::default_dtype() {
-        npy.into_vec::<f32>()
-            .map_err(|e| invalid(file, format!("cannot read f32 data: {e}")))?
-            .into_iter()
-            .map(f64::from)
-            .collect()
+    let f64_dtype = <f64 as npyz::AutoSerialize>::default_dtype();
+    let f32_dtype = <f32 as npyz::AutoSerialize>::default_dtype();
+    let item = if dtype == f64_dtype {
+        8
+    } else if dtype == f32_dtype {
+        4
     } else {
         return Err(invalid(
             file,
             format!("dtype {} is not supported; expected float64 or float32", dtype.descr()),
         ));
+    };
+    let needed = shape[0] as usize * 6 * item;
+    let header = npy.header().clone();
+    let data = npy.into_inner();
+    if data.len() < needed {
+        return Err(invalid(
+            file,
+            format!(
+                "truncated .npy file: shape ({}, 6) of {} needs {needed} data bytes, the file has {}",
+                shape[0],
+                dtype.descr(),
+                data.len()
+            ),
+        ));
+    }
+    let npy = npyz::NpyFile::with_header(header, data);
+    let values: Vec<f64> = if item == 8 {
+        npy.into_vec::<f64>()
+            .map_err(|e| invalid(file, format!("cannot read f64 data: {e}")))?
+    } else {
+        npy.into_vec::<f32>()
+            .map_err(|e| invalid(file, format!("cannot read f32 data: {e}")))?
+            .into_iter()
+            .map(f64::from)
+            .collect()
     };
     Ok(values
         .chunks_exact(6)
@@ -797,13 +1279,28 @@ fn rows_from_npy(file: &str, bytes: &[u8]) -> Result<Vec<[f64; 6]>, TrackError> 
         .collect())
 }
 
+/// A line as quoted in an error: its start, so a megabyte-long line makes a short message.
+fn quote_line(line: &str) -> String {
+    const MAX: usize = 60;
+    match line.char_indices().nth(MAX) {
+        Some((at, _)) => format!("{:?}…", &line[..at]),
+        None => format!("{line:?}"),
+    }
+}
+
 fn rows_from_csv(file: &str, text: &str) -> Result<Vec<[f64; 6]>, TrackError> {
+    // Spreadsheet exports often start with a byte-order mark, which would make the first
+    // row look like a header and silently drop it.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut rows = Vec::new();
+    let mut seen_content = false;
     for (lineno, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
+        let first_content = !seen_content;
+        seen_content = true;
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         let parsed: Result<Vec<f64>, _> = fields.iter().map(|f| f.parse::<f64>()).collect();
         match parsed {
@@ -818,13 +1315,21 @@ fn rows_from_csv(file: &str, text: &str) -> Result<Vec<[f64; 6]>, TrackError> {
                     ),
                 ))
             }
-            Err(_) if rows.is_empty() && lineno == 0 => continue, // header line
+            // A header names the columns; a first line with some numbers is a broken row.
+            Err(_) if first_content && fields.iter().all(|f| f.parse::<f64>().is_err()) => continue,
             Err(_) => {
                 return Err(invalid(
                     file,
-                    format!("line {}: {line:?} is not six comma-separated numbers", lineno + 1),
+                    format!(
+                        "line {}: {} is not six comma-separated numbers",
+                        lineno + 1,
+                        quote_line(line)
+                    ),
                 ))
             }
+        }
+        if rows.len() > MAX_ROWS {
+            return Err(too_many_rows(file, &format!("more than {MAX_ROWS}")));
         }
     }
     Ok(rows)
@@ -1039,6 +1544,379 @@ mod tests {
         let c = Track::from_csv_str("wide.csv", &text, LoadOptions::default()).unwrap();
         assert_eq!(c.waypoints().len(), t.waypoints().len());
         assert!((c.length() - t.length()).abs() < 1e-12);
+    }
+
+    /// The rows of a built-in track as stored (no sanitising).
+    fn raw_rows(name: &str) -> Vec<[f64; 6]> {
+        let t = Track::builtin(
+            name,
+            LoadOptions {
+                sanitize_waypoints: false,
+            },
+        )
+        .unwrap();
+        let (c, i, o) = (
+            t.center().points(),
+            t.inner_border().points(),
+            t.outer_border().points(),
+        );
+        (0..c.len())
+            .map(|k| [c[k].x, c[k].y, i[k].x, i[k].y, o[k].x, o[k].y])
+            .collect()
+    }
+
+    fn scaled(rows: &[[f64; 6]], k: f64) -> Vec<[f64; 6]> {
+        rows.iter().map(|r| r.map(|v| v * k)).collect()
+    }
+
+    /// A circular track of `n` waypoints (plus the closing row), `width` m wide.
+    fn circle_rows(n: usize, radius: f64, width: f64) -> Vec<[f64; 6]> {
+        let mut rows: Vec<[f64; 6]> = (0..n)
+            .map(|k| {
+                let (s, c) = (std::f64::consts::TAU * k as f64 / n as f64).sin_cos();
+                let (ri, ro) = (radius - width / 2.0, radius + width / 2.0);
+                [radius * c, radius * s, ri * c, ri * s, ro * c, ro * s]
+            })
+            .collect();
+        rows.push(rows[0]);
+        rows
+    }
+
+    /// Runs `f` on another thread and fails if it takes longer than `secs` (a hang stays a
+    /// failure instead of stalling the test run).
+    fn within<T: Send + 'static>(secs: f64, what: &str, f: impl FnOnce() -> T + Send + 'static) -> T {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let t0 = std::time::Instant::now();
+        std::thread::spawn(move || {
+            let _ = tx.send(f());
+        });
+        match rx.recv_timeout(std::time::Duration::from_secs_f64(secs)) {
+            Ok(v) => v,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => panic!("{what}: still running after {secs} s"),
+            Err(_) => panic!("{what}: panicked after {:.2} s", t0.elapsed().as_secs_f64()),
+        }
+    }
+
+    /// The grids' answers equal the exact ones on a lattice over the track and around it.
+    fn assert_grids_exact(t: &Track, n: usize) {
+        let (lo, hi) = t.bounds();
+        let pad = 0.1 * (hi.x - lo.x).max(hi.y - lo.y);
+        for a in 0..n {
+            for b in 0..n {
+                let p = Vec2::new(
+                    lo.x - pad + (hi.x - lo.x + 2.0 * pad) * (a as f64 + 0.37) / n as f64,
+                    lo.y - pad + (hi.y - lo.y + 2.0 * pad) * (b as f64 + 0.61) / n as f64,
+                );
+                for line in [t.center(), t.inner_border(), t.outer_border()] {
+                    assert_eq!(line.project(p), line.project_brute_force(p), "{} at {p:?}", t.name());
+                }
+                assert_eq!(t.on_road(p), t.on_road_exact(p), "{} at {p:?}", t.name());
+            }
+        }
+    }
+
+    #[test]
+    fn scaled_up_tracks_load_in_bounded_time_or_are_rejected() {
+        let rows = raw_rows("reInvent2019_wide");
+        // ×1e3 spans 7.3 km, inside MAX_COORDINATE: it loads, on coarser grids.
+        let big = within(5.0, "×1e3", {
+            let r = scaled(&rows, 1e3);
+            move || Track::from_rows("x1e3", "x1e3.csv", r, LoadOptions::default())
+        })
+        .unwrap();
+        assert!((big.length() - 1e3 * wide().length()).abs() < 1e-6 * big.length());
+        assert_grids_exact(&big, 60);
+        for k in [1e6, 1e9, 1e300] {
+            let r = scaled(&rows, k);
+            let e = within(5.0, &format!("×{k:e}"), move || {
+                Track::from_rows("t", "huge.csv", r, LoadOptions::default())
+            })
+            .unwrap_err()
+            .to_string();
+            assert!(
+                e.contains("huge.csv") && e.contains("row 0, column 0") && e.contains("beyond ±10000 m"),
+                "×{k:e}: {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn row_count_is_bounded() {
+        let e = within(5.0, "100k rows", || {
+            Track::from_rows("t", "many.csv", circle_rows(100_000, 10.0, 1.0), LoadOptions::default())
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("many.csv") && e.contains("100001 rows") && e.contains("at most 10000"),
+            "{e}"
+        );
+        // The largest accepted file still loads in bounded time, on grids that stay exact.
+        let t = within(20.0, "MAX_ROWS rows", || {
+            Track::from_rows(
+                "t",
+                "max.csv",
+                circle_rows(MAX_ROWS - 1, 10.0, 1.0),
+                LoadOptions::default(),
+            )
+        })
+        .unwrap();
+        assert_grids_exact(&t, 12);
+        let text: String = circle_rows(MAX_ROWS + 1, 10.0, 1.0)
+            .iter()
+            .map(|r| format!("{},{},{},{},{},{}\n", r[0], r[1], r[2], r[3], r[4], r[5]))
+            .collect();
+        let e = Track::from_csv_str("many.csv", &text, LoadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("many.csv") && e.contains("more than 10000 rows"), "{e}");
+    }
+
+    #[test]
+    fn grid_cells_past_the_candidate_budget_scan_everything() {
+        let mut line = TrackLine::new(
+            circle_rows(400, 5.0, 1.0)
+                .iter()
+                .map(|r| Vec2::new(r[0], r[1]))
+                .collect(),
+        );
+        let full = SegmentGrid::build(line.points());
+        line.grid = SegmentGrid::build_capped(line.points(), full.segs.len() / 3);
+        let g = &line.grid;
+        let empty = g.starts.windows(2).filter(|w| w[0] == w[1]).count();
+        assert!(empty > 0 && empty < g.nx * g.ny, "{empty} of {} cells", g.nx * g.ny);
+        for a in 0..80 {
+            for b in 0..80 {
+                let p = Vec2::new(
+                    -7.0 + 14.0 * (a as f64 + 0.3) / 80.0,
+                    -7.0 + 14.0 * (b as f64 + 0.7) / 80.0,
+                );
+                assert_eq!(line.project(p), line.project_brute_force(p), "{p:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn hairline_tracks_are_rejected() {
+        // Borders 1e-9 m apart at every row.
+        let hair: Vec<[f64; 6]> = rect_rows()
+            .iter()
+            .map(|r| {
+                let (cx, cy) = (r[0], r[1]);
+                let (dx, dy) = ((r[2] - cx).signum() * 0.5e-9, (r[3] - cy).signum() * 0.5e-9);
+                [
+                    cx,
+                    cy,
+                    cx + dx * 0.5f64.sqrt(),
+                    cy + dy * 0.5f64.sqrt(),
+                    cx - dx * 0.5f64.sqrt(),
+                    cy - dy * 0.5f64.sqrt(),
+                ]
+            })
+            .collect();
+        let e = Track::from_rows("t", "hair.csv", hair, LoadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("hair.csv") && e.contains("row 0") && e.contains("1.000e-9 m wide") && e.contains("0.3 m"),
+            "{e}"
+        );
+        // Wide at every row, but an outer vertex comes within 5 cm of the inner border.
+        let mut pinched = rect_rows();
+        pinched.insert(1, [2.0, 0.0, 3.0, 0.5, 1.0, 0.45]);
+        let e = Track::from_rows("t", "pinch.csv", pinched, LoadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("pinch.csv")
+                && e.contains("row 1")
+                && e.contains("5.000e-2 m wide")
+                && e.contains("inner border"),
+            "{e}"
+        );
+        // A track just wider than the limit loads.
+        Track::from_rows("t", "ok.csv", circle_rows(64, 3.0, 0.31), LoadOptions::default()).unwrap();
+    }
+
+    #[test]
+    fn identical_rows_count_as_one_distinct_point() {
+        for sanitize in [true, false] {
+            let rows = vec![[1.0, 2.0, 1.0, 2.5, 1.0, 1.5]; 10];
+            let e = Track::from_rows(
+                "t",
+                "same.csv",
+                rows,
+                LoadOptions {
+                    sanitize_waypoints: sanitize,
+                },
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(
+                e.contains("same.csv") && e.contains("only 1 distinct centre point;"),
+                "{e}"
+            );
+        }
+        // Alternating between two points is two distinct points, however many rows.
+        let (a, b) = ([0.0, 0.0, 0.0, 0.5, 0.0, -0.5], [1.0, 0.0, 1.0, 0.5, 1.0, -0.5]);
+        let e = Track::from_rows("t", "ab.csv", vec![a, b, a, b, a], LoadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("only 2 distinct centre points"), "{e}");
+    }
+
+    #[test]
+    fn csv_quirks() {
+        let opts = LoadOptions::default();
+        let body: String = rect_rows()
+            .iter()
+            .map(|r| format!("{},{},{},{},{},{}\n", r[0], r[1], r[2], r[3], r[4], r[5]))
+            .collect();
+        // A byte-order mark, CRLF line ends, comments before the header.
+        let text = format!("\u{feff}{}", body.replace('\n', "\r\n"));
+        assert_eq!(
+            Track::from_csv_str("bom.csv", &text, opts).unwrap().waypoints().len(),
+            5
+        );
+        let text = format!("# exported\ncx,cy,ix,iy,ox,oy\n{body}");
+        assert_eq!(
+            Track::from_csv_str("hdr.csv", &text, opts).unwrap().waypoints().len(),
+            5
+        );
+        // A first line with numbers and a typo is a broken row, not a header.
+        let text = format!("0,0,0.5,0.5,-0.5,-0.5x\n{body}");
+        let e = Track::from_csv_str("typo.csv", &text, opts).unwrap_err().to_string();
+        assert!(e.contains("typo.csv") && e.contains("line 1"), "{e}");
+        // A megabyte-long line is quoted by its start only.
+        let text = format!("{body}{}\n", "9,".repeat(500_000));
+        let e = Track::from_csv_str("long.csv", &text, opts).unwrap_err().to_string();
+        assert!(e.contains("long.csv") && e.contains("line 6") && e.len() < 300, "{e}");
+        let text = format!("{body}1,2,3,4,5,6,x\n");
+        let e = Track::from_csv_str("cols.csv", &text, opts).unwrap_err().to_string();
+        assert!(e.contains("line 6") && e.contains("not six"), "{e}");
+    }
+
+    /// A valid `.npy` header with `shape` and `descr` replaced by the given text.
+    fn npy_with_header(dict: &str, data: &[u8]) -> Vec<u8> {
+        let mut header = dict.to_string();
+        while !(10 + header.len() + 1).is_multiple_of(64) {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut out = b"\x93NUMPY\x01\x00".to_vec();
+        out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        out.extend_from_slice(header.as_bytes());
+        out.extend_from_slice(data);
+        out
+    }
+
+    #[test]
+    fn npy_headers_that_npyz_trusts_are_checked_first() {
+        let opts = LoadOptions::default();
+        let data: Vec<u8> = rect_rows().iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+        let good = npy_with_header("{'descr': '<f8', 'fortran_order': False, 'shape': (5, 6), }", &data);
+        Track::from_npy_bytes("good.npy", &good, opts).unwrap();
+        let cases = [
+            // Dimensions whose product overflows u64 (npyz multiplies them unchecked).
+            (
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (4294967296, 4294967296, 6), }",
+                "product",
+            ),
+            (
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (0, 4294967296, 4294967296), }",
+                "product",
+            ),
+            (
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (99999999999999999999999, 6), }",
+                "product",
+            ),
+            // More rows than the data holds, or than are accepted.
+            (
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (9, 6), }",
+                "truncated",
+            ),
+            (
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (123456789, 6), }",
+                "at most 10000",
+            ),
+            ("{'descr': '<i8', 'fortran_order': False, 'shape': (5, 6), }", "float64"),
+        ];
+        for (dict, expect) in cases {
+            let bytes = npy_with_header(dict, &data);
+            let e = within(5.0, dict, move || Track::from_npy_bytes("h.npy", &bytes, opts))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("h.npy") && e.contains(expect), "{dict}: {e}");
+        }
+        // Deep nesting (the header parser recurses per bracket).
+        let deep = format!(
+            "{{'descr': '<f8', 'fortran_order': False, 'shape': {}6{}, }}",
+            "(".repeat(3000),
+            ")".repeat(3000)
+        );
+        let e = Track::from_npy_bytes("deep.npy", &npy_with_header(&deep, &data), opts)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("deep.npy") && e.contains("3001 deep"), "{e}");
+        // A header length beyond the file, and one beyond numpy's limit (version 2: u32).
+        let mut cut = good.clone();
+        cut.truncate(40);
+        let e = Track::from_npy_bytes("cut.npy", &cut, opts).unwrap_err().to_string();
+        assert!(e.contains("cut.npy") && e.contains("truncated"), "{e}");
+        let mut v2 = b"\x93NUMPY\x02\x00".to_vec();
+        v2.extend_from_slice(&u32::MAX.to_le_bytes());
+        let e = Track::from_npy_bytes("v2.npy", &v2, opts).unwrap_err().to_string();
+        assert!(e.contains("v2.npy") && e.contains("4294967295 bytes"), "{e}");
+    }
+
+    #[test]
+    fn from_path_refuses_what_is_not_a_track_file() {
+        let opts = LoadOptions::default();
+        let e = Track::from_path(Path::new("/dev/zero"), opts).unwrap_err().to_string();
+        assert!(e.contains("/dev/zero") && e.contains(".npy or .csv"), "{e}");
+        let dir = std::env::temp_dir().join(format!("racer-track-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("d.csv")).unwrap();
+        let e = Track::from_path(&dir.join("d.csv"), opts).unwrap_err().to_string();
+        assert!(e.contains("d.csv"), "{e}");
+        let big = dir.join("big.csv");
+        std::fs::write(&big, vec![b'#'; MAX_FILE_BYTES as usize + 1]).unwrap();
+        let e = Track::from_path(&big, opts).unwrap_err().to_string();
+        assert!(e.contains("big.csv") && e.contains("larger than 16 MiB"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn border_crossing_search_matches_the_quadratic_scan() {
+        // The sweep must report the same (lowest) pair as trying every pair in order.
+        fn quadratic(a: &[Vec2], b: &[Vec2], same: bool) -> Option<(usize, usize)> {
+            let n = a.len() - 1;
+            for i in 0..n {
+                for j in 0..b.len() - 1 {
+                    if same && (j < i + 2 || (i == 0 && j == n - 1)) {
+                        continue;
+                    }
+                    if segments_cross(a[i], a[i + 1], b[j], b[j + 1]) {
+                        return Some((i, j));
+                    }
+                }
+            }
+            None
+        }
+        let mut rng = rand_pcg::Pcg64::new(7, 11);
+        use rand::Rng;
+        for case in 0..300 {
+            let n = 4 + case % 40;
+            let mut pts: Vec<Vec2> = (0..n)
+                .map(|_| Vec2::new(rng.gen_range(0.0..10.0), rng.gen_range(0.0..10.0)))
+                .collect();
+            pts.push(pts[0]);
+            let mut other: Vec<Vec2> = (0..n)
+                .map(|_| Vec2::new(rng.gen_range(0.0..10.0), rng.gen_range(0.0..10.0)))
+                .collect();
+            other.push(other[0]);
+            assert_eq!(first_crossing(&pts, &pts, true), quadratic(&pts, &pts, true));
+            assert_eq!(first_crossing(&pts, &other, false), quadratic(&pts, &other, false));
+        }
     }
 
     proptest! {
