@@ -5,6 +5,15 @@
 
 use tch::{Kind, Tensor};
 
+/// Parameters and Adam moments at one moment ([`Adam::snapshot`]).
+#[derive(Debug)]
+pub struct AdamSnapshot {
+    params: Vec<Tensor>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    step: i64,
+}
+
 /// Adam over a fixed, named list of parameters.
 #[derive(Debug)]
 pub struct Adam {
@@ -92,6 +101,53 @@ impl Adam {
                 let denom = v.sqrt() / bc2.sqrt() + self.eps;
                 let mut p = p.shallow_clone();
                 p -= (&*m / denom) * (self.lr / bc1);
+            }
+        });
+    }
+
+    /// A copy of the parameters and moments, so a failed update can be undone.
+    pub fn snapshot(&self) -> AdamSnapshot {
+        tch::no_grad(|| AdamSnapshot {
+            params: self.params.iter().map(|p| p.detach().copy()).collect(),
+            m: self.m.iter().map(|t| t.copy()).collect(),
+            v: self.v.iter().map(|t| t.copy()).collect(),
+            step: self.step,
+        })
+    }
+
+    /// Puts parameters and moments back as they were at [`Adam::snapshot`].
+    pub fn restore(&mut self, s: &AdamSnapshot) {
+        tch::no_grad(|| {
+            for (p, q) in self.params.iter().zip(&s.params) {
+                p.shallow_clone().copy_(q);
+            }
+            for (m, q) in self.m.iter_mut().zip(&s.m) {
+                m.copy_(q);
+            }
+            for (v, q) in self.v.iter_mut().zip(&s.v) {
+                v.copy_(q);
+            }
+        });
+        self.step = s.step;
+    }
+
+    /// The first parameter (by name) holding a NaN or infinity, if any.
+    pub fn first_non_finite_parameter(&self) -> Option<&str> {
+        tch::no_grad(|| {
+            self.names
+                .iter()
+                .zip(&self.params)
+                .find(|(_, p)| !bool::try_from(p.isfinite().all()).unwrap_or(false))
+                .map(|(n, _)| n.as_str())
+        })
+    }
+
+    /// Writes NaN into the first element of the first defined gradient (fault injection:
+    /// the `nan_gradient` point of [`crate::fault`]).
+    pub fn poison_first_gradient(&mut self) {
+        tch::no_grad(|| {
+            if let Some(g) = self.params.iter().map(|p| p.grad()).find(|g| g.defined()) {
+                let _ = g.view(-1).get(0).fill_(f64::NAN);
             }
         });
     }

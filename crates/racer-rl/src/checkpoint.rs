@@ -5,18 +5,22 @@
 //!
 //! Every file is written to a temporary name and renamed into place, and the JSON, which names
 //! the other two, is renamed last: a run killed at any moment leaves the previous checkpoint
-//! whole, and a JSON on disk always refers to complete weight files.
+//! whole, and a JSON on disk always refers to complete weight files. The JSON records the
+//! SHA-256 of both weight files, checked on load, so a corrupted copy is an error rather than
+//! a silently different network; and weights with a NaN or infinity are never written.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use racer_sim::vector::{ActionSpec, ObsSpec};
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
-use tch::Tensor;
+use tch::{nn, Tensor};
 
 use crate::adam::Adam;
+use crate::files::{sha256_file, write_atomic_with};
 use crate::policy::Policy;
-use crate::ppo::{Trainer, TrainerConfig};
+use crate::ppo::{Trainer, TrainerConfig, WindowEpisode};
 use crate::RlError;
 
 /// Format version of [`CheckpointMeta`].
@@ -44,6 +48,14 @@ pub struct CheckpointMeta {
     pub rng: Pcg64,
     /// `(name, shape)` of every network variable.
     pub layout: Vec<(String, Vec<i64>)>,
+    /// SHA-256 (hex) of the weight and optimizer files, by file name; verified on load.
+    /// Checkpoints written before checksums existed have none and load unchecked.
+    #[serde(default)]
+    pub sha256: BTreeMap<String, String>,
+    /// The episodes behind `rollout/ep_rew_mean` and `race/*` at this checkpoint, oldest
+    /// first, so a resumed run logs what an uninterrupted one logs.
+    #[serde(default)]
+    pub episode_window: Vec<WindowEpisode>,
 }
 
 /// How [`Trainer::load`] uses a checkpoint.
@@ -53,14 +65,6 @@ pub enum LoadMode {
     Resume,
     /// Warm-start (paper §4.1, `init_from`): weights only; fresh Adam; counters at 0.
     WeightsOnly,
-}
-
-fn write_atomic(path: &Path, write: impl FnOnce(&Path) -> Result<(), RlError>) -> Result<(), RlError> {
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("checkpoint");
-    // Keep the extension last: VarStore::save picks the format from it.
-    let tmp = path.with_file_name(format!(".tmp-{}-{name}", std::process::id()));
-    write(&tmp)?;
-    std::fs::rename(&tmp, path).map_err(|e| RlError::io(path, e))
 }
 
 /// Reads a checkpoint's JSON.
@@ -103,18 +107,6 @@ pub fn latest_in(dir: &Path) -> Result<Option<PathBuf>, RlError> {
     Ok(best.map(|(_, p)| p))
 }
 
-/// True when two specs have the same parts (names, dtypes, shapes, offsets) in the same
-/// order; value bounds are not compared (they do not change the network).
-pub fn same_obs_layout(a: &ObsSpec, b: &ObsSpec) -> bool {
-    a.f32_len == b.f32_len
-        && a.u8_len == b.u8_len
-        && a.parts.len() == b.parts.len()
-        && a.parts
-            .iter()
-            .zip(&b.parts)
-            .all(|(p, q)| p.name == q.name && p.dtype == q.dtype && p.shape == q.shape && p.offset == q.offset)
-}
-
 /// JSON has no infinity: store unbounded parts with gymnasium's ±f32::MAX.
 fn json_safe(spec: &ObsSpec) -> ObsSpec {
     let mut s = spec.clone();
@@ -125,41 +117,45 @@ fn json_safe(spec: &ObsSpec) -> ObsSpec {
     s
 }
 
-fn diff_obs(a: &ObsSpec, b: &ObsSpec) -> Option<String> {
-    if same_obs_layout(a, b) {
-        return None;
+/// Whether a network trained on `trained` (observation, action) can act in an env with
+/// `now`: `Err` says which sensor, size or action space differs. Every place a checkpoint
+/// meets an env uses this (training, resume, warm start, eval, video, the pipeline).
+pub fn check_env_fits(trained: (&ObsSpec, &ActionSpec), now: (&ObsSpec, &ActionSpec)) -> Result<(), String> {
+    if let Some(d) = trained.0.layout_difference(now.0) {
+        return Err(d);
     }
-    for p in &a.parts {
-        match b.part(&p.name) {
-            None => {
-                return Some(format!(
-                    "observation part '{}' is in the checkpoint but not in the env",
-                    p.name
-                ))
-            }
-            Some(q) if q.shape != p.shape || q.dtype != p.dtype => {
-                return Some(format!(
-                    "observation part '{}' is {:?} {:?} in the checkpoint, {:?} {:?} now",
-                    p.name, p.dtype, p.shape, q.dtype, q.shape
-                ))
-            }
-            _ => {}
-        }
+    if trained.1 != now.1 {
+        return Err(format!(
+            "the action space differs: {} in training, {} in the env",
+            describe_action(trained.1),
+            describe_action(now.1)
+        ));
     }
-    for q in &b.parts {
-        if a.part(&q.name).is_none() {
-            return Some(format!(
-                "observation part '{}' is in the env but not in the checkpoint",
-                q.name
-            ));
-        }
+    Ok(())
+}
+
+fn describe_action(a: &ActionSpec) -> String {
+    match a {
+        ActionSpec::Discrete { n } => format!("{n} discrete actions"),
+        ActionSpec::Continuous { low, high } => format!("continuous, low {low:?}, high {high:?}"),
     }
-    let order = |s: &ObsSpec| s.parts.iter().map(|p| p.name.clone()).collect::<Vec<_>>();
-    Some(format!(
-        "observation layout differs: parts {:?} vs {:?}",
-        order(a),
-        order(b)
-    ))
+}
+
+/// Checks `file` (in `dir`) against the checksum `meta` recorded for it, if any.
+fn verify(dir: &Path, file: &str, meta: &CheckpointMeta) -> Result<(), RlError> {
+    let Some(expected) = meta.sha256.get(file) else {
+        return Ok(());
+    };
+    let path = dir.join(file);
+    let actual = sha256_file(&path)?;
+    if &actual != expected {
+        return Err(RlError::Corrupt {
+            path,
+            expected: expected.clone(),
+            actual,
+        });
+    }
+    Ok(())
 }
 
 fn diff_layout(ckpt: &[(String, Vec<i64>)], now: &[(String, Vec<i64>)]) -> Option<String> {
@@ -179,6 +175,93 @@ fn diff_layout(ckpt: &[(String, Vec<i64>)], now: &[(String, Vec<i64>)]) -> Optio
         .map(|(n, _)| format!("checkpoint variable '{n}' has no place in this network"))
 }
 
+/// Copies a checkpoint's weights into `vs` after checking the file's checksum and that every
+/// variable exists with the same shape on both sides.
+fn load_weights(vs: &nn::VarStore, json: &Path, meta: &CheckpointMeta, device: tch::Device) -> Result<(), RlError> {
+    let mismatch = |what: String| RlError::CheckpointMismatch {
+        path: json.into(),
+        what,
+    };
+    if let Some(d) = diff_layout(&meta.layout, &Policy::layout(vs)) {
+        return Err(mismatch(d));
+    }
+    let dir = json.parent().unwrap_or(Path::new("."));
+    let wpath = dir.join(&meta.weights);
+    verify(dir, &meta.weights, meta)?;
+    let tensors =
+        Tensor::read_safetensors(&wpath).map_err(|e| mismatch(format!("weights {}: {e}", wpath.display())))?;
+    let vars = vs.variables();
+    for (name, value) in &tensors {
+        let Some(dst) = vars.get(name) else {
+            return Err(mismatch(format!(
+                "checkpoint variable '{name}' has no place in this network"
+            )));
+        };
+        if dst.size() != value.size() {
+            return Err(mismatch(format!(
+                "variable '{name}' has shape {:?} in the file, {:?} here",
+                value.size(),
+                dst.size()
+            )));
+        }
+    }
+    if let Some(name) = vars.keys().find(|name| !tensors.iter().any(|(n, _)| n == *name)) {
+        return Err(mismatch(format!(
+            "network variable '{name}' is missing from the weights file"
+        )));
+    }
+    tch::no_grad(|| {
+        for (name, value) in &tensors {
+            let mut dst = vars[name].shallow_clone();
+            dst.copy_(&value.to_device(device));
+        }
+    });
+    Ok(())
+}
+
+/// A checkpoint's network, ready to act: what evaluation, video and export need, without
+/// a trainer's optimizer, RNG or rollout buffers.
+pub struct LoadedPolicy {
+    pub policy: Policy,
+    /// The checkpoint's JSON half (spaces, config, model_metadata).
+    pub meta: CheckpointMeta,
+    pub device: tch::Device,
+    /// Owns the variables `policy` reads.
+    _vs: nn::VarStore,
+}
+
+impl LoadedPolicy {
+    /// Builds the checkpoint's network on `device` and loads its weights (checksum verified).
+    pub fn load(json: &Path, device: crate::DeviceChoice) -> Result<LoadedPolicy, RlError> {
+        let meta = read_meta(json)?;
+        let device = device.resolve()?;
+        let vs = nn::VarStore::new(device);
+        let policy = Policy::new(
+            &vs.root(),
+            &meta.observation_spec,
+            &meta.action_spec,
+            &meta.config.policy,
+        )?;
+        load_weights(&vs, json, &meta, device)?;
+        Ok(LoadedPolicy {
+            policy,
+            meta,
+            device,
+            _vs: vs,
+        })
+    }
+
+    /// The observation layout the network reads.
+    pub fn observation_spec(&self) -> &ObsSpec {
+        &self.meta.observation_spec
+    }
+
+    /// The action space the network acts in.
+    pub fn action_spec(&self) -> &ActionSpec {
+        &self.meta.action_spec
+    }
+}
+
 impl Trainer {
     /// Saves a checkpoint as `dir/<stem>.{safetensors,adam.safetensors,json}` and returns the
     /// JSON's path. `model_metadata` is stored as given (DeepRacer `action_space`/`sensor`).
@@ -188,18 +271,36 @@ impl Trainer {
         stem: &str,
         model_metadata: Option<serde_json::Value>,
     ) -> Result<PathBuf, RlError> {
+        if let Some(name) = self.optimizer.first_non_finite_parameter() {
+            return Err(RlError::NonFinite {
+                iteration: self.iteration,
+                quantity: format!("network parameter '{name}' (checkpoint {stem} not written)"),
+                value: f64::NAN,
+                hint: "the weights were corrupted before saving".into(),
+            });
+        }
         std::fs::create_dir_all(dir).map_err(|e| RlError::io(dir, e))?;
         let weights = format!("{stem}.safetensors");
         let optimizer = format!("{stem}.adam.safetensors");
-        write_atomic(&dir.join(&weights), |p| Ok(self.vs.save(p)?))?;
-        write_atomic(&dir.join(&optimizer), |p| {
+        let mut sha256 = BTreeMap::new();
+        write_atomic_with(&dir.join(&weights), |p| {
+            self.vs.save(p)?;
+            sha256.insert(weights.clone(), sha256_file(p)?);
+            Ok(())
+        })?;
+        write_atomic_with(&dir.join(&optimizer), |p| {
             let mut named: Vec<(String, Tensor)> = Vec::new();
             for (name, m, v) in self.optimizer.moments() {
                 named.push((format!("m.{name}"), m.shallow_clone()));
                 named.push((format!("v.{name}"), v.shallow_clone()));
             }
-            Ok(Tensor::write_safetensors(&named, p)?)
+            Tensor::write_safetensors(&named, p)?;
+            sha256.insert(optimizer.clone(), sha256_file(p)?);
+            Ok(())
         })?;
+        // A kill here leaves weight files without a JSON: the previous checkpoint stays the
+        // latest, and the orphans are overwritten when this one is written again.
+        crate::fault::kill_point("checkpoint_weights");
         let meta = CheckpointMeta {
             format: CHECKPOINT_FORMAT,
             config: self.config.clone(),
@@ -213,13 +314,15 @@ impl Trainer {
             optimizer_step: self.optimizer.step,
             rng: self.rng.clone(),
             layout: Policy::layout(&self.vs),
+            sha256,
+            episode_window: self.window.episodes.iter().cloned().collect(),
         };
         let json = dir.join(format!("{stem}.json"));
         let text = serde_json::to_string_pretty(&meta).map_err(|e| RlError::Json {
             path: json.clone(),
             source: e,
         })?;
-        write_atomic(&json, |p| std::fs::write(p, text).map_err(|e| RlError::io(p, e)))?;
+        crate::files::write_atomic(&json, text.as_bytes())?;
         Ok(json)
     }
 
@@ -240,50 +343,13 @@ impl Trainer {
             path: json.into(),
             what,
         };
-        if let Some(d) = diff_obs(&meta.observation_spec, &self.obs_spec) {
-            return Err(mismatch(d));
-        }
-        if meta.action_spec != self.action_spec {
-            return Err(mismatch(format!(
-                "action space {:?} in the checkpoint, {:?} here",
-                meta.action_spec, self.action_spec
-            )));
-        }
-        if let Some(d) = diff_layout(&meta.layout, &Policy::layout(&self.vs)) {
-            return Err(mismatch(d));
-        }
+        check_env_fits(
+            (&meta.observation_spec, &meta.action_spec),
+            (&self.obs_spec, &self.action_spec),
+        )
+        .map_err(mismatch)?;
+        load_weights(&self.vs, json, &meta, self.device)?;
         let dir = json.parent().unwrap_or(Path::new("."));
-        let wpath = dir.join(&meta.weights);
-        let tensors =
-            Tensor::read_safetensors(&wpath).map_err(|e| mismatch(format!("weights {}: {e}", wpath.display())))?;
-        let vars = self.vs.variables();
-        for (name, value) in &tensors {
-            let Some(dst) = vars.get(name) else {
-                return Err(mismatch(format!(
-                    "checkpoint variable '{name}' has no place in this network"
-                )));
-            };
-            if dst.size() != value.size() {
-                return Err(mismatch(format!(
-                    "variable '{name}' has shape {:?} in the file, {:?} here",
-                    value.size(),
-                    dst.size()
-                )));
-            }
-        }
-        for name in vars.keys() {
-            if !tensors.iter().any(|(n, _)| n == name) {
-                return Err(mismatch(format!(
-                    "network variable '{name}' is missing from the weights file"
-                )));
-            }
-        }
-        tch::no_grad(|| {
-            for (name, value) in &tensors {
-                let mut dst = vars[name].shallow_clone();
-                dst.copy_(&value.to_device(self.device));
-            }
-        });
         match mode {
             LoadMode::WeightsOnly => {
                 self.optimizer = Adam::new(
@@ -293,9 +359,11 @@ impl Trainer {
                 );
                 self.iteration = 0;
                 self.global_step = 0;
+                self.window = Default::default();
             }
             LoadMode::Resume => {
                 let opath = dir.join(&meta.optimizer);
+                verify(dir, &meta.optimizer, &meta)?;
                 let moments = Tensor::read_safetensors(&opath)
                     .map_err(|e| mismatch(format!("optimizer {}: {e}", opath.display())))?;
                 for (name, value) in &moments {
@@ -312,6 +380,7 @@ impl Trainer {
                 self.rng = meta.rng.clone();
                 self.iteration = meta.iteration;
                 self.global_step = meta.global_step;
+                self.window.episodes = meta.episode_window.iter().cloned().collect();
             }
         }
         self.reset_rollout_state();

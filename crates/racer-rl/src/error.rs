@@ -29,6 +29,14 @@ pub enum RlError {
     /// A configuration value is out of range.
     #[error("invalid config: {0}")]
     Config(String),
+    /// A hyperparameter is outside the range that can train; says the valid range.
+    #[error("`{field}` = {value}: expected {expected}")]
+    InvalidField {
+        /// The key as written in an experiment file (`ppo.learning_rate`).
+        field: String,
+        value: String,
+        expected: String,
+    },
     /// The observation layout has no encoder (e.g. an unknown image part).
     #[error("unsupported observation: {0}")]
     UnsupportedObservation(String),
@@ -38,6 +46,24 @@ pub enum RlError {
     /// A checkpoint does not fit the network, observation or action layout it is loaded into.
     #[error("checkpoint {path} does not fit: {what}")]
     CheckpointMismatch { path: std::path::PathBuf, what: String },
+    /// A loss, gradient, reward or parameter became NaN or infinite. The update that produced
+    /// it was not applied and nothing was saved; the run stops.
+    #[error("iteration {iteration}: {quantity} is {value} (not finite), so the update was not applied. Likely cause: {hint}")]
+    NonFinite {
+        /// The iteration that was running (1-based, as in `time/iterations`).
+        iteration: u64,
+        /// What was checked (`loss`, `gradient norm`, `reward of env 3`, …).
+        quantity: String,
+        value: f64,
+        hint: String,
+    },
+    /// A checkpoint file is not the one its JSON names (a bit flip, a truncated copy).
+    #[error("checkpoint file {path} is corrupt: its SHA-256 is {actual}, the checkpoint JSON recorded {expected}")]
+    Corrupt {
+        path: std::path::PathBuf,
+        expected: String,
+        actual: String,
+    },
     /// CUDA was requested but is not available.
     #[error("device 'cuda' requested but CUDA is not available to libtorch")]
     CudaUnavailable,

@@ -19,7 +19,7 @@ pub fn compute_gae(
 ) -> (Vec<f32>, Vec<f32>) {
     let num_envs = last_values.len();
     let n = rewards.len();
-    assert!(num_envs > 0 && n % num_envs == 0 && values.len() == n && dones.len() == n);
+    assert!(num_envs > 0 && n.is_multiple_of(num_envs) && values.len() == n && dones.len() == n);
     let num_steps = n / num_envs;
     let mut advantages = vec![0.0f32; n];
     for (i, &last_value) in last_values.iter().enumerate() {

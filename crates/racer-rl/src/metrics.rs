@@ -16,7 +16,8 @@ pub struct MetricsLogger {
     columns: Vec<String>,
     rows: Vec<BTreeMap<String, f64>>,
     jsonl: File,
-    tb: EventWriter,
+    /// Created with the first row, so a run stopped before it leaves no empty event file.
+    tb: Option<EventWriter>,
 }
 
 impl MetricsLogger {
@@ -37,7 +38,7 @@ impl MetricsLogger {
             columns,
             rows,
             jsonl,
-            tb: EventWriter::create(dir)?,
+            tb: None,
         })
     }
 
@@ -86,8 +87,12 @@ impl MetricsLogger {
             .collect();
         let jp = self.dir.join("progress.jsonl");
         writeln!(self.jsonl, "{}", serde_json::Value::Object(obj)).map_err(|e| RlError::io(&jp, e))?;
-        self.tb.add_scalars(step as i64, scalars)?;
-        self.tb.flush()
+        if self.tb.is_none() {
+            self.tb = Some(EventWriter::create(&self.dir)?);
+        }
+        let tb = self.tb.as_mut().expect("created above");
+        tb.add_scalars(step as i64, scalars)?;
+        tb.flush()
     }
 
     fn csv_line(&self, r: &BTreeMap<String, f64>) -> String {
@@ -151,6 +156,26 @@ mod tests {
                 .count(),
             3
         );
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn no_event_file_before_the_first_row() {
+        // A run stopped (SIGINT, a failed first iteration) before logging anything used to
+        // leave an empty events.out.tfevents.* behind.
+        let dir = std::env::temp_dir().join(format!("racer-metrics-lazy-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let events = |d: &Path| {
+            std::fs::read_dir(d)
+                .unwrap()
+                .flatten()
+                .filter(|e| e.file_name().to_string_lossy().starts_with("events.out.tfevents."))
+                .count()
+        };
+        let mut m = MetricsLogger::create(&dir).unwrap();
+        assert_eq!(events(&dir), 0);
+        m.log(1, &[("a".into(), 1.0)]).unwrap();
+        assert_eq!(events(&dir), 1);
         let _ = std::fs::remove_dir_all(dir);
     }
 

@@ -100,27 +100,87 @@ pub struct TrainerConfig {
 }
 
 impl PpoConfig {
-    /// Checks ranges and that the rollout splits evenly over `num_envs`.
+    /// Checks every value against the range PPO can train with; the error names the key
+    /// (`ppo.learning_rate`), the value and the valid range. The bounds are generous (10–1000×
+    /// the usual values) and exist to catch typos such as `learning_rate = 1e30`, which would
+    /// otherwise turn every weight into NaN.
     pub fn validate(&self, num_envs: usize) -> Result<(), RlError> {
-        let bad = |m: &str| Err(RlError::Config(m.to_string()));
+        // Debug, not Display: Display writes 1e30 as thirty-one digits.
+        fn bad(field: &str, value: impl std::fmt::Debug, expected: impl Into<String>) -> Result<(), RlError> {
+            Err(RlError::InvalidField {
+                field: format!("ppo.{field}"),
+                value: format!("{value:?}"),
+                expected: expected.into(),
+            })
+        }
+        let within = |x: f64, lo: f64, hi: f64| x.is_finite() && x > lo && x <= hi;
         if num_envs == 0 {
-            return bad("need at least one env");
+            return Err(RlError::Config("need at least one env".into()));
         }
-        if self.rollout_steps == 0 || self.rollout_steps % num_envs != 0 {
-            return Err(RlError::Config(format!(
-                "rollout_steps {} must be a positive multiple of the env count {num_envs}",
-                self.rollout_steps
-            )));
+        if self.rollout_steps == 0 || !self.rollout_steps.is_multiple_of(num_envs) {
+            return bad(
+                "rollout_steps",
+                self.rollout_steps,
+                format!("a positive multiple of num_envs = {num_envs}"),
+            );
         }
-        if self.minibatch_size == 0 || self.epochs == 0 {
-            return bad("minibatch_size and epochs must be positive");
+        if self.minibatch_size == 0 || self.minibatch_size > self.rollout_steps {
+            return bad(
+                "minibatch_size",
+                self.minibatch_size,
+                format!("1 ..= ppo.rollout_steps = {}", self.rollout_steps),
+            );
         }
-        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
-            return bad("gamma and gae_lambda must lie in [0, 1]");
+        if self.epochs == 0 || self.epochs > 1000 {
+            return bad("epochs", self.epochs, "1 ..= 1000 (the paper uses 4)");
         }
-        let positive = |x: f64| x > 0.0 && x.is_finite();
-        if !positive(self.clip_range) || !positive(self.learning_rate) || !positive(self.max_grad_norm) {
-            return bad("clip_range, learning_rate and max_grad_norm must be positive");
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", self.gamma, "a number in [0, 1] (the paper uses 0.99)");
+        }
+        if !(0.0..=1.0).contains(&self.gae_lambda) {
+            return bad(
+                "gae_lambda",
+                self.gae_lambda,
+                "a number in [0, 1] (the paper uses 0.95)",
+            );
+        }
+        if !within(self.learning_rate, 0.0, 0.1) {
+            return bad(
+                "learning_rate",
+                self.learning_rate,
+                "0 < learning_rate ≤ 0.1 (PPO uses 1e-5 ..= 1e-3; the paper 3e-4)",
+            );
+        }
+        if !within(self.adam_eps, 0.0, 1.0) {
+            return bad("adam_eps", self.adam_eps, "0 < adam_eps ≤ 1 (CleanRL uses 1e-5)");
+        }
+        if !within(self.clip_range, 0.0, 10.0) {
+            return bad(
+                "clip_range",
+                self.clip_range,
+                "0 < clip_range ≤ 10 (the paper uses 0.2)",
+            );
+        }
+        if !within(self.max_grad_norm, 0.0, 1e6) {
+            return bad("max_grad_norm", self.max_grad_norm, "0 < max_grad_norm ≤ 1e6 (0.5)");
+        }
+        if !(self.ent_coef.is_finite() && (0.0..=100.0).contains(&self.ent_coef)) {
+            return bad("ent_coef", self.ent_coef, "0 ≤ ent_coef ≤ 100 (the paper uses 0.01)");
+        }
+        if !(self.vf_coef.is_finite() && (0.0..=100.0).contains(&self.vf_coef)) {
+            return bad("vf_coef", self.vf_coef, "0 ≤ vf_coef ≤ 100 (the paper uses 0.5)");
+        }
+        if let Some(kl) = self.target_kl {
+            if !within(kl, 0.0, 100.0) {
+                return bad(
+                    "target_kl",
+                    kl,
+                    "0 < target_kl ≤ 100, or leave it out (the paper uses 0.05)",
+                );
+            }
+        }
+        if self.stats_window == 0 {
+            return bad("stats_window", self.stats_window, "at least 1 (SB3 uses 100)");
         }
         Ok(())
     }
@@ -351,24 +411,49 @@ pub fn act(
     }
 }
 
-/// A running statistics window over finished episodes.
-#[derive(Debug, Default)]
-struct EpisodeWindow {
-    episodes: VecDeque<EpisodeSummary>,
+/// One finished episode as the statistics window keeps it (and checkpoints save it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WindowEpisode {
+    pub episode_return: f64,
+    pub length: u64,
+    /// The episode's finite metrics (non-finite ones are never averaged, so not kept).
+    pub metrics: Vec<(String, f64)>,
+}
+
+impl From<&EpisodeSummary> for WindowEpisode {
+    fn from(e: &EpisodeSummary) -> Self {
+        WindowEpisode {
+            episode_return: e.episode_return,
+            length: e.length,
+            metrics: e
+                .metrics
+                .iter()
+                .filter(|(_, v)| v.is_finite())
+                .map(|(k, v)| (k.to_string(), *v))
+                .collect(),
+        }
+    }
+}
+
+/// A running statistics window over finished episodes. It is part of a checkpoint, so a
+/// resumed run logs the same `rollout/*` and `race/*` values as an uninterrupted one.
+#[derive(Debug, Default, Clone)]
+pub(crate) struct EpisodeWindow {
+    pub(crate) episodes: VecDeque<WindowEpisode>,
 }
 
 impl EpisodeWindow {
-    fn push(&mut self, e: EpisodeSummary, cap: usize) {
+    fn push(&mut self, e: WindowEpisode, cap: usize) {
         self.episodes.push_back(e);
         while self.episodes.len() > cap.max(1) {
             self.episodes.pop_front();
         }
     }
     fn race_scalars(&self) -> Vec<(String, f64)> {
-        let mut names: Vec<&'static str> = Vec::new();
+        let mut names: Vec<&str> = Vec::new();
         for e in &self.episodes {
             for (k, _) in &e.metrics {
-                if !names.contains(k) {
+                if !names.contains(&k.as_str()) {
                     names.push(k);
                 }
             }
@@ -379,7 +464,7 @@ impl EpisodeWindow {
             let vals: Vec<f64> = self
                 .episodes
                 .iter()
-                .filter_map(|e| e.metrics.iter().find(|(k, _)| *k == name).map(|(_, v)| *v))
+                .filter_map(|e| e.metrics.iter().find(|(k, _)| k == name).map(|(_, v)| *v))
                 .filter(|v| v.is_finite())
                 .collect();
             if vals.is_empty() {
@@ -410,6 +495,17 @@ impl EpisodeWindow {
     }
 }
 
+/// One iteration's rollout, between collection and GAE.
+struct Rollout {
+    buffer: RolloutBuffer,
+    /// V(s_T) of the observation after the last step, per env (the tail bootstrap).
+    last_values: Vec<f32>,
+    /// Episodes that ended during the rollout.
+    episodes: usize,
+    /// Env steps taken, all envs together.
+    steps: usize,
+}
+
 /// The PPO learner: policy, optimizer, rollout storage and counters.
 pub struct Trainer {
     pub(crate) config: TrainerConfig,
@@ -427,7 +523,7 @@ pub struct Trainer {
     buffer: Option<RolloutBuffer>,
     next_obs: Option<ObsBatch>,
     act_buf: ActBuffers,
-    window: EpisodeWindow,
+    pub(crate) window: EpisodeWindow,
 }
 
 impl Trainer {
@@ -504,21 +600,11 @@ impl Trainer {
     }
 
     fn check_env(&self, env: &dyn VectorEnv) -> Result<(), RlError> {
-        if !crate::checkpoint::same_obs_layout(env.observation_spec(), &self.obs_spec) {
-            return Err(RlError::UnsupportedObservation(format!(
-                "env observation spec {:?} differs from the network's {:?}",
-                env.observation_spec(),
-                self.obs_spec
-            )));
-        }
-        if env.action_spec() != &self.action_spec {
-            return Err(RlError::UnsupportedAction(format!(
-                "env action spec {:?} differs from the network's {:?}",
-                env.action_spec(),
-                self.action_spec
-            )));
-        }
-        Ok(())
+        crate::checkpoint::check_env_fits(
+            (&self.obs_spec, &self.action_spec),
+            (env.observation_spec(), env.action_spec()),
+        )
+        .map_err(|d| RlError::UnsupportedObservation(format!("the env does not fit the network: {d}")))
     }
 
     /// One PPO iteration on `env`: rollout, GAE, update. The first call (and the first after a
@@ -526,9 +612,7 @@ impl Trainer {
     pub fn train_iteration(&mut self, env: &mut dyn VectorEnv) -> Result<IterationStats, RlError> {
         self.check_env(env)?;
         let cfg = self.config.ppo.clone();
-        let num_envs = env.num_envs();
-        cfg.validate(num_envs)?;
-        let num_steps = cfg.rollout_steps / num_envs;
+        cfg.validate(env.num_envs())?;
 
         // Anneal the learning rate (CleanRL: frac = 1 − (iteration − 1)/num_iterations).
         if cfg.anneal_lr {
@@ -538,8 +622,70 @@ impl Trainer {
             self.optimizer.lr = cfg.learning_rate;
         }
 
-        // 1. Rollout.
         let t0 = Instant::now();
+        let rollout = self.collect_rollout(env)?;
+        let rollout_seconds = t0.elapsed().as_secs_f64();
+        let (episodes, rollout_steps) = (rollout.episodes, rollout.steps);
+        let (batch, explained_variance) = self.advantages_and_batch(rollout);
+
+        let t1 = Instant::now();
+        let (steps, epochs_run) = self.guarded_update(&batch)?;
+        let update_seconds = t1.elapsed().as_secs_f64();
+        self.iteration += 1;
+
+        let mut mean = GradStepStats::default();
+        if !steps.is_empty() {
+            let n = steps.len() as f64;
+            for s in &steps {
+                mean.policy_gradient_loss += s.policy_gradient_loss / n;
+                mean.value_loss += s.value_loss / n;
+                mean.entropy_loss += s.entropy_loss / n;
+                mean.loss += s.loss / n;
+                mean.approx_kl += s.approx_kl / n;
+                mean.clip_fraction += s.clip_fraction / n;
+                mean.grad_norm += s.grad_norm / n;
+            }
+        }
+        let w = &self.window.episodes;
+        let (ep_rew_mean, ep_len_mean) = if w.is_empty() {
+            (None, None)
+        } else {
+            let n = w.len() as f64;
+            (
+                Some(w.iter().map(|e| e.episode_return).sum::<f64>() / n),
+                Some(w.iter().map(|e| e.length as f64).sum::<f64>() / n),
+            )
+        };
+        let std = self
+            .policy
+            .log_std()
+            .map(|t| tch::no_grad(|| t.exp().mean(Kind::Float).double_value(&[])));
+        Ok(IterationStats {
+            iteration: self.iteration,
+            global_step: self.global_step,
+            ep_rew_mean,
+            ep_len_mean,
+            episodes,
+            race: self.window.race_scalars(),
+            fps: rollout_steps as f64 / rollout_seconds.max(1e-9),
+            rollout_seconds,
+            update_seconds,
+            mean,
+            explained_variance,
+            learning_rate: self.optimizer.lr,
+            n_updates: steps.len(),
+            epochs_run,
+            std,
+            steps,
+        })
+    }
+
+    /// Step 1: `rollout_steps` env steps with the sampling policy into the rollout buffer,
+    /// truncations bootstrapped with V(final_obs) (SB3), finished episodes into the window.
+    fn collect_rollout(&mut self, env: &mut dyn VectorEnv) -> Result<Rollout, RlError> {
+        let cfg = self.config.ppo.clone();
+        let num_envs = env.num_envs();
+        let num_steps = cfg.rollout_steps / num_envs;
         let fits = self
             .buffer
             .as_ref()
@@ -580,6 +726,14 @@ impl Trainer {
             let k = t * num_envs;
             trunc_rows.clear();
             for i in 0..num_envs {
+                if !step.rewards[i].is_finite() {
+                    return Err(RlError::NonFinite {
+                        iteration: self.iteration + 1,
+                        quantity: format!("the reward of env {i} at rollout step {t}"),
+                        value: step.rewards[i] as f64,
+                        hint: "the reward function returned NaN or infinity".into(),
+                    });
+                }
                 buffer.rewards[k + i] = step.rewards[i];
                 buffer.dones[k + i] = step.terminated[i] || step.truncated[i];
                 if step.truncated[i] && !step.terminated[i] {
@@ -600,7 +754,7 @@ impl Trainer {
             }
             for e in &step.finished {
                 episodes += 1;
-                self.window.push(e.clone(), cfg.stats_window);
+                self.window.push(WindowEpisode::from(e), cfg.stats_window);
             }
             next_obs.f32_data.copy_from_slice(&step.obs.f32_data);
             next_obs.u8_data.copy_from_slice(&step.obs.u8_data);
@@ -609,73 +763,86 @@ impl Trainer {
         // Tail bootstrap V(s_T).
         let last_values = tch::no_grad(|| self.policy.value(&ObsTensors::from_batch(&next_obs, self.device)));
         let last_values = Vec::<f32>::try_from(last_values.to_device(tch::Device::Cpu))?;
-        let rollout_seconds = t0.elapsed().as_secs_f64();
+        self.next_obs = Some(next_obs);
+        self.act_buf = act_buf;
+        Ok(Rollout {
+            buffer,
+            last_values,
+            episodes,
+            steps: num_steps * num_envs,
+        })
+    }
 
-        // 2. GAE.
+    /// Step 2: GAE over the rollout and the minibatch tensors; gives the buffer back for the
+    /// next iteration. Returns the batch and the critic's explained variance.
+    fn advantages_and_batch(&mut self, rollout: Rollout) -> (RolloutBatch, f64) {
+        let cfg = &self.config.ppo;
+        let buffer = rollout.buffer;
         let (advantages, returns) = compute_gae(
             &buffer.rewards,
             &buffer.values,
             &buffer.dones,
-            &last_values,
+            &rollout.last_values,
             cfg.gamma,
             cfg.gae_lambda,
         );
         let explained_variance = explained_variance(&buffer.values, &returns);
         let batch = buffer.to_batch(&advantages, &returns, self.device);
         self.buffer = Some(buffer);
-        self.next_obs = Some(next_obs);
-        self.act_buf = act_buf;
+        (batch, explained_variance)
+    }
 
-        // 3. Update.
-        let t1 = Instant::now();
-        let (steps, epochs_run) = self.update(&batch)?;
-        let update_seconds = t1.elapsed().as_secs_f64();
-        self.iteration += 1;
-
-        let mut mean = GradStepStats::default();
-        if !steps.is_empty() {
-            let n = steps.len() as f64;
-            for s in &steps {
-                mean.policy_gradient_loss += s.policy_gradient_loss / n;
-                mean.value_loss += s.value_loss / n;
-                mean.entropy_loss += s.entropy_loss / n;
-                mean.loss += s.loss / n;
-                mean.approx_kl += s.approx_kl / n;
-                mean.clip_fraction += s.clip_fraction / n;
-                mean.grad_norm += s.grad_norm / n;
+    /// Step 3: the PPO update, undone as a whole when any loss, gradient or weight turns
+    /// non-finite, so the trainer holds the last good weights when the error reaches the
+    /// caller.
+    fn guarded_update(&mut self, batch: &RolloutBatch) -> Result<(Vec<GradStepStats>, usize), RlError> {
+        let before = self.optimizer.snapshot();
+        let updated = self
+            .update(batch)
+            .and_then(|r| match self.optimizer.first_non_finite_parameter() {
+                None => Ok(r),
+                Some(name) => Err(RlError::NonFinite {
+                    iteration: self.iteration + 1,
+                    quantity: format!("network parameter '{name}' after the update"),
+                    value: f64::NAN,
+                    hint: format!(
+                        "the update overflowed the weights: ppo.learning_rate = {} is too large",
+                        self.config.ppo.learning_rate
+                    ),
+                }),
+            });
+        let (steps, epochs_run) = match updated {
+            Ok(r) => r,
+            Err(e) => {
+                self.optimizer.restore(&before);
+                return Err(e);
             }
-        }
-        let w = &self.window.episodes;
-        let (ep_rew_mean, ep_len_mean) = if w.is_empty() {
-            (None, None)
-        } else {
-            let n = w.len() as f64;
-            (
-                Some(w.iter().map(|e| e.episode_return).sum::<f64>() / n),
-                Some(w.iter().map(|e| e.length as f64).sum::<f64>() / n),
-            )
         };
-        let std = self
-            .policy
-            .log_std()
-            .map(|t| tch::no_grad(|| t.exp().mean(Kind::Float).double_value(&[])));
-        Ok(IterationStats {
-            iteration: self.iteration,
-            global_step: self.global_step,
-            ep_rew_mean,
-            ep_len_mean,
-            episodes,
-            race: self.window.race_scalars(),
-            fps: (num_steps * num_envs) as f64 / rollout_seconds.max(1e-9),
-            rollout_seconds,
-            update_seconds,
-            mean,
-            explained_variance,
-            learning_rate: self.optimizer.lr,
-            n_updates: steps.len(),
-            epochs_run,
-            std,
-            steps,
+        Ok((steps, epochs_run))
+    }
+
+    /// An error naming the iteration, `quantity` and the likely cause when `value` is not
+    /// finite.
+    fn guard_finite(&self, quantity: &str, value: f64) -> Result<(), RlError> {
+        if value.is_finite() {
+            return Ok(());
+        }
+        let lr = self.config.ppo.learning_rate;
+        let hint = if lr > 1e-2 {
+            format!(
+                "ppo.learning_rate = {lr} is far above PPO's usual range (1e-5 ..= 1e-3; the paper uses \
+                 3e-4): lower it"
+            )
+        } else {
+            "rewards or returns too large for the network (check the reward function's scale), or \
+             too large a step: lower ppo.learning_rate or ppo.max_grad_norm"
+                .to_string()
+        };
+        Err(RlError::NonFinite {
+            iteration: self.iteration + 1,
+            quantity: quantity.to_string(),
+            value,
+            hint,
         })
     }
 
@@ -725,22 +892,30 @@ impl Trainer {
                 );
                 let entropy_loss = entropy.mean(Kind::Float);
                 let loss = &pg_loss - &entropy_loss * cfg.ent_coef + &v_loss * cfg.vf_coef;
-
-                self.optimizer.zero_grad();
-                loss.backward();
-                let grad_norm = self.optimizer.clip_grad_norm(cfg.max_grad_norm);
-                self.optimizer.step();
-
-                last_kl = kl;
-                steps.push(GradStepStats {
+                let stats = GradStepStats {
                     policy_gradient_loss: pg_loss.double_value(&[]),
                     value_loss: v_loss.double_value(&[]),
                     entropy_loss: -entropy_loss.double_value(&[]),
                     loss: loss.double_value(&[]),
                     approx_kl: kl,
                     clip_fraction: clipfrac,
-                    grad_norm,
-                });
+                    grad_norm: 0.0,
+                };
+                // The non-finite guard: a NaN or infinity in the loss or the gradients stops
+                // the run before the update touches the weights (nothing is saved after it).
+                self.guard_finite("loss", stats.loss)?;
+
+                self.optimizer.zero_grad();
+                loss.backward();
+                if crate::fault::hit("nan_gradient") {
+                    self.optimizer.poison_first_gradient();
+                }
+                let grad_norm = self.optimizer.clip_grad_norm(cfg.max_grad_norm);
+                self.guard_finite("gradient norm", grad_norm)?;
+                self.optimizer.step();
+
+                last_kl = kl;
+                steps.push(GradStepStats { grad_norm, ..stats });
             }
             if let Some(target) = cfg.target_kl {
                 if last_kl > target {

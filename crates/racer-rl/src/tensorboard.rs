@@ -72,7 +72,9 @@ impl EventWriter {
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_secs())
             .unwrap_or(0);
-        let path = dir.join(format!("events.out.tfevents.{secs}.racer"));
+        // TensorBoard's own naming (`<secs>.<host>.<pid>`): a run resumed within the same
+        // second must not truncate the previous process's file.
+        let path = dir.join(format!("events.out.tfevents.{secs}.racer.{}", std::process::id()));
         let f = File::create(&path).map_err(|e| RlError::io(&path, e))?;
         let mut w = EventWriter {
             path,
@@ -126,6 +128,87 @@ impl EventWriter {
     }
 }
 
+/// The `step` of an encoded `Event` (field 2), or `None` for events without one (the
+/// file-version record). Knows the wire types this writer emits and skips the others.
+fn event_step(ev: &[u8]) -> Option<i64> {
+    fn read_varint(b: &[u8], i: &mut usize) -> Option<u64> {
+        let mut v = 0u64;
+        for shift in (0..64).step_by(7) {
+            let byte = *b.get(*i)?;
+            *i += 1;
+            v |= ((byte & 0x7f) as u64) << shift;
+            if byte & 0x80 == 0 {
+                return Some(v);
+            }
+        }
+        None
+    }
+    let mut i = 0;
+    while i < ev.len() {
+        let k = read_varint(ev, &mut i)?;
+        match (k >> 3, k & 7) {
+            (2, 0) => return read_varint(ev, &mut i).map(|v| v as i64),
+            (_, 0) => {
+                read_varint(ev, &mut i)?;
+            }
+            (_, 1) => i += 8,
+            (_, 5) => i += 4,
+            (_, 2) => {
+                let n = read_varint(ev, &mut i)? as usize;
+                i += n;
+            }
+            _ => return None,
+        }
+    }
+    None
+}
+
+/// Drops every event with `step > max_step` from the event files in `dir` (a resumed run
+/// logs those steps again), and deletes files left with no scalars. A torn last record (a
+/// kill mid-write) is dropped too.
+pub fn truncate_events(dir: &Path, max_step: i64) -> Result<(), RlError> {
+    let rd = match std::fs::read_dir(dir) {
+        Ok(rd) => rd,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(RlError::io(dir, e)),
+    };
+    for entry in rd.flatten() {
+        let path = entry.path();
+        let is_events = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| n.starts_with("events.out.tfevents."));
+        if !is_events {
+            continue;
+        }
+        let bytes = std::fs::read(&path).map_err(|e| RlError::io(&path, e))?;
+        let mut kept = Vec::with_capacity(bytes.len());
+        let mut scalars = 0;
+        let mut off = 0;
+        while off + 12 <= bytes.len() {
+            let len = u64::from_le_bytes(bytes[off..off + 8].try_into().unwrap_or([0; 8])) as usize;
+            let Some(end) = off.checked_add(16).and_then(|x| x.checked_add(len)) else {
+                break;
+            };
+            if end > bytes.len() {
+                break;
+            }
+            let step = event_step(&bytes[off + 12..off + 12 + len]);
+            if step.is_none_or(|s| s <= max_step) {
+                scalars += step.is_some() as usize;
+                kept.extend_from_slice(&bytes[off..end]);
+            }
+            off = end;
+        }
+        if scalars == 0 {
+            std::fs::remove_file(&path).map_err(|e| RlError::io(&path, e))?;
+        } else if kept.len() != bytes.len() {
+            crate::files::write_atomic(&path, &kept)?;
+        }
+    }
+    Ok(())
+}
+
 fn now() -> f64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -163,6 +246,40 @@ mod tests {
             n += 1;
         }
         assert_eq!(n, 2);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn truncate_drops_later_steps_and_empty_files() {
+        let dir = std::env::temp_dir().join(format!("racer-tb-trunc-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut w = EventWriter::create(&dir).unwrap();
+        for step in [64, 128, 192, 300] {
+            w.add_scalars(step, &[("train/loss".into(), 0.5)]).unwrap();
+        }
+        w.flush().unwrap();
+        let path = w.path().to_path_buf();
+        drop(w);
+        let steps = |p: &Path| -> Vec<Option<i64>> {
+            let b = std::fs::read(p).unwrap();
+            let mut off = 0;
+            let mut out = Vec::new();
+            while off < b.len() {
+                let len = u64::from_le_bytes(b[off..off + 8].try_into().unwrap()) as usize;
+                out.push(event_step(&b[off + 12..off + 12 + len]));
+                off += 16 + len;
+            }
+            out
+        };
+        assert_eq!(steps(&path), vec![None, Some(64), Some(128), Some(192), Some(300)]);
+        // A torn record at the end (a kill mid-write) is dropped as well.
+        let mut b = std::fs::read(&path).unwrap();
+        b.extend_from_slice(&[7, 0, 0]);
+        std::fs::write(&path, b).unwrap();
+        truncate_events(&dir, 128).unwrap();
+        assert_eq!(steps(&path), vec![None, Some(64), Some(128)]);
+        truncate_events(&dir, 0).unwrap();
+        assert!(!path.exists(), "a file with no scalars left is removed");
         let _ = std::fs::remove_dir_all(dir);
     }
 }

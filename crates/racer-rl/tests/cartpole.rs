@@ -60,7 +60,7 @@ fn solve_cartpole(cfg: TrainerConfig) {
     let mut curve = Vec::new();
     while trainer.global_step() < 100_000 {
         let stats = trainer.train_iteration(&mut env).unwrap();
-        if stats.iteration % 20 == 0 || trainer.global_step() >= 100_000 {
+        if stats.iteration.is_multiple_of(20) || trainer.global_step() >= 100_000 {
             let mut eval_env = CartPole::new(4);
             let ev = evaluate(trainer.policy(), trainer.device(), &mut eval_env, 20, 12345, true).unwrap();
             curve.push((stats.global_step, stats.ep_rew_mean.unwrap_or(0.0), ev.mean_return));

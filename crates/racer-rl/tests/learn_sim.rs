@@ -73,7 +73,7 @@ fn ppo_learns_to_drive_from_pixels() {
     let mut curve = Vec::new();
     for it in 1..=ITERATIONS {
         let s = trainer.train_iteration(&mut env).unwrap();
-        if it % 10 == 0 {
+        if it.is_multiple_of(10) {
             curve.push((s.global_step, s.race.clone()));
         }
     }

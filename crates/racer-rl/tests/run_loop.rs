@@ -25,31 +25,47 @@ fn run_logs_evaluates_and_checkpoints() {
         seed: 0,
         device: DeviceChoice::Cpu,
     };
-    let mut env = CartPole::new(2);
-    let mut eval_env = CartPole::new(2);
-    let mut trainer = Trainer::new(cfg, env.observation_spec(), env.action_spec()).unwrap();
+    let mut trainer = Trainer::new(cfg, CartPole::new(2).observation_spec(), CartPole::new(2).action_spec()).unwrap();
     let mut logger = MetricsLogger::create(&dir.join("logs")).unwrap();
     let opts = RunOptions {
         iterations: 5,
         eval_interval: 2,
         eval_episodes: 2,
+        eval_seed: 1_000_000,
         checkpoint_interval: 2,
-        checkpoint_dir: Some(dir.join("ckpt")),
-        ..RunOptions::default()
+        checkpoint_dir: dir.join("ckpt"),
+        model_metadata: None,
+        wall_seconds_offset: 0.0,
     };
-    let mut evals = 0;
+    let mut made = 0;
+    let mut make_env = || -> Box<dyn VectorEnv> {
+        made += 1;
+        Box::new(CartPole::new(2))
+    };
+    let mut make_eval = || -> Box<dyn VectorEnv> { Box::new(CartPole::new(2)) };
+    let (mut evals, mut checkpoints) = (0, Vec::new());
+    let mut last_ck = None;
     let last = run(
         &mut trainer,
-        &mut env,
-        Some(&mut eval_env),
-        Some(&mut logger),
+        &mut make_env,
+        Some(&mut make_eval),
+        &mut logger,
         &opts,
-        |_, e| evals += e.is_some() as usize,
+        &mut last_ck,
+        |r| {
+            evals += r.eval.is_some() as usize;
+            if let Some(c) = r.checkpoint {
+                checkpoints.push((r.stats.iteration, c.to_path_buf()));
+            }
+        },
     )
-    .unwrap()
     .unwrap();
     assert_eq!(evals, 2);
     assert!(last.ends_with("iter_000005.json"));
+    assert_eq!(last_ck.as_deref(), Some(last.as_path()));
+    assert_eq!(checkpoints.iter().map(|(i, _)| *i).collect::<Vec<_>>(), vec![2, 4, 5]);
+    // A fresh training env at the start and after every checkpoint (exact resume).
+    assert_eq!(made, 1 + 3);
     for stem in ["iter_000002", "iter_000004", "iter_000005"] {
         assert!(dir.join("ckpt").join(format!("{stem}.safetensors")).exists());
     }
@@ -60,6 +76,7 @@ fn run_logs_evaluates_and_checkpoints() {
         "train/approx_kl",
         "train/clip_fraction",
         "time/fps",
+        "time/wall_seconds",
         "eval/mean_reward",
     ] {
         assert!(header.split(',').any(|c| c == col), "missing {col} in {header}");
@@ -70,10 +87,22 @@ fn run_logs_evaluates_and_checkpoints() {
         .flatten()
         .any(|e| e.file_name().to_string_lossy().starts_with("events.out.tfevents."));
     assert!(tb);
-    // Resume from the last checkpoint and go on to 7 iterations.
+    // Resume from the last checkpoint and go on to 7 iterations, without evaluation.
     let mut resumed = Trainer::resume(&last).unwrap();
     let opts = RunOptions { iterations: 7, ..opts };
-    run(&mut resumed, &mut env, None, None, &opts, |_, _| {}).unwrap();
+    let mut make_env = || -> Box<dyn VectorEnv> { Box::new(CartPole::new(2)) };
+    let mut last_ck = Some(last);
+    let end = run(
+        &mut resumed,
+        &mut make_env,
+        None,
+        &mut logger,
+        &opts,
+        &mut last_ck,
+        |_| {},
+    )
+    .unwrap();
+    assert!(end.ends_with("iter_000007.json"));
     assert_eq!(resumed.iteration(), 7);
     assert_eq!(resumed.global_step(), 7 * 64);
     let _ = std::fs::remove_dir_all(dir);

@@ -23,7 +23,7 @@ fn camera(c: &mut Criterion) {
     let boxes: Vec<SceneObject> = (0..6)
         .map(|k| {
             let ahead = 0.8 + 0.4 * k as f64;
-            let left = if k % 2 == 0 { 0.25 } else { -0.25 };
+            let left = if (k as u32).is_multiple_of(2) { 0.25 } else { -0.25 };
             let q = car.to_world(Vec2::new(ahead, left));
             SceneObject {
                 kind: ObjectKind::Box,

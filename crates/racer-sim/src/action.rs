@@ -131,6 +131,26 @@ impl ActionSpace {
         Ok(())
     }
 
+    /// The command of row `row` of a batch of actions (env `row`'s action): the one decoding
+    /// path of every caller (the vectorised env, evaluation, video), with the row width taken
+    /// from this space.
+    pub fn decode_row(&self, actions: &crate::vector::Actions<'_>, row: usize) -> Result<Command, ActionError> {
+        use crate::vector::Actions;
+        match actions {
+            Actions::Discrete(a) => {
+                let index = *a.get(row).ok_or(ActionError::WrongLength { got: a.len() })?;
+                self.decode_discrete(index)
+            }
+            Actions::Continuous(a) => {
+                let dim = self.spec().dim();
+                let values = a
+                    .get(dim * row..dim * (row + 1))
+                    .ok_or(ActionError::WrongLength { got: a.len() })?;
+                self.decode_continuous(values)
+            }
+        }
+    }
+
     /// The command of discrete action `index`.
     pub fn decode_discrete(&self, index: i64) -> Result<Command, ActionError> {
         let list = match self {

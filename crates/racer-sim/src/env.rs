@@ -307,6 +307,12 @@ impl RacerEnv {
         self.write_obs(obs_f32, obs_u8);
     }
 
+    /// Decodes row `row` of a batch of actions (what a learner's act step produces for N
+    /// envs) into this env's command.
+    pub fn decode(&self, actions: &crate::vector::Actions<'_>, row: usize) -> Result<Command, ActionError> {
+        self.shared.action_space.decode_row(actions, row)
+    }
+
     /// Decodes a discrete action index.
     pub fn decode_discrete(&self, index: i64) -> Result<Command, ActionError> {
         self.shared.action_space.decode_discrete(index)

@@ -403,7 +403,7 @@ fn pick_lane(randomize: bool, i: usize, rng: &mut impl Rng) -> Lane {
         } else {
             Lane::Outer
         }
-    } else if i % 2 == 0 {
+    } else if i.is_multiple_of(2) {
         Lane::Inner
     } else {
         Lane::Outer

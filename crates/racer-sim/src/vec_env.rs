@@ -88,11 +88,7 @@ impl VecEnv {
         check_action_batch(&self.action_spec, &actions, self.envs.len())?;
         let space = self.shared.action_space();
         for i in 0..self.envs.len() {
-            let cmd = match actions {
-                Actions::Discrete(a) => space.decode_discrete(a[i]),
-                Actions::Continuous(a) => space.decode_continuous(&a[2 * i..2 * i + 2]),
-            };
-            self.commands[i] = cmd.map_err(|e| EnvError::InvalidAction {
+            self.commands[i] = space.decode_row(&actions, i).map_err(|e| EnvError::InvalidAction {
                 env: i,
                 reason: e.to_string(),
             })?;

@@ -25,6 +25,16 @@ pub enum ObsDtype {
     F32,
 }
 
+impl ObsDtype {
+    /// `u8` or `f32`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ObsDtype::U8 => "u8",
+            ObsDtype::F32 => "f32",
+        }
+    }
+}
+
 /// One named part of an observation (e.g. `LIDAR`, `STEREO_CAMERAS`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ObsPart {
@@ -93,6 +103,81 @@ impl ObsSpec {
     /// The part with this name.
     pub fn part(&self, name: &str) -> Option<&ObsPart> {
         self.parts.iter().find(|p| p.name == name)
+    }
+
+    /// True when `other` has the same parts (names, dtypes, shapes, offsets) in the same
+    /// order; value bounds are not compared (they do not change a network's input).
+    pub fn same_layout(&self, other: &ObsSpec) -> bool {
+        self.layout_difference(other).is_none()
+    }
+
+    /// The first difference between this layout (e.g. a checkpoint's, "trained with") and
+    /// `now` (an env's), in words that name the sensor and the size, or `None` when a network
+    /// built for one reads the other correctly. This is the one check every place where a
+    /// checkpoint meets an env goes through (training, resume, eval, video, the pipeline).
+    pub fn layout_difference(&self, now: &ObsSpec) -> Option<String> {
+        let same = self.f32_len == now.f32_len
+            && self.u8_len == now.u8_len
+            && self.parts.len() == now.parts.len()
+            && self
+                .parts
+                .iter()
+                .zip(&now.parts)
+                .all(|(p, q)| p.name == q.name && p.dtype == q.dtype && p.shape == q.shape && p.offset == q.offset);
+        if same {
+            return None;
+        }
+        let names = |s: &ObsSpec| s.parts.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", ");
+        for p in &self.parts {
+            match now.part(&p.name) {
+                None => {
+                    return Some(format!(
+                        "sensor {} (shape {:?}) was used in training but the env has no such sensor \
+                         (trained with [{}], the env has [{}])",
+                        p.name,
+                        p.shape,
+                        names(self),
+                        names(now)
+                    ))
+                }
+                Some(q) if q.shape != p.shape || q.dtype != p.dtype => {
+                    return Some(format!(
+                        "sensor {} is {} {:?} in training but {} {:?} in the env{}",
+                        p.name,
+                        p.dtype.as_str(),
+                        p.shape,
+                        q.dtype.as_str(),
+                        q.shape,
+                        if p.shape.len() == 3 && q.shape.len() == 3 {
+                            format!(
+                                " (channels × height × width: {}×{}×{} vs {}×{}×{})",
+                                p.shape[0], p.shape[1], p.shape[2], q.shape[0], q.shape[1], q.shape[2]
+                            )
+                        } else {
+                            String::new()
+                        }
+                    ))
+                }
+                _ => {}
+            }
+        }
+        for q in &now.parts {
+            if self.part(&q.name).is_none() {
+                return Some(format!(
+                    "the env has sensor {} (shape {:?}) that training did not use (trained with [{}], \
+                     the env has [{}])",
+                    q.name,
+                    q.shape,
+                    names(self),
+                    names(now)
+                ));
+            }
+        }
+        Some(format!(
+            "the sensors are the same but in another order: [{}] in training, [{}] in the env",
+            names(self),
+            names(now)
+        ))
     }
 
     /// Length of gymnasium's flattened vector (38 464 for stereo + LiDAR).
@@ -303,6 +388,28 @@ mod tests {
         let mut out = Vec::new();
         spec.flatten_row(&b, 1, &mut out);
         assert_eq!(out, vec![0.2, 0.3, 0.4, 1.0, 2.0, 3.0, 255.0]);
+    }
+
+    #[test]
+    fn layout_difference_names_the_sensor_and_size() {
+        let stereo = |w: usize| ("STEREO_CAMERAS", ObsDtype::U8, vec![2, 120, w], 0.0, 255.0);
+        let lidar = ("LIDAR", ObsDtype::F32, vec![64], 0.15, 1.0);
+        let both = ObsSpec::new(&[lidar.clone(), stereo(160)]);
+        let lidar_only = ObsSpec::new(std::slice::from_ref(&lidar));
+        assert!(both.layout_difference(&both.clone()).is_none());
+        // Bounds do not matter to a network.
+        let other_bounds = ObsSpec::new(&[("LIDAR", ObsDtype::F32, vec![64], 0.0, 12.0), stereo(160)]);
+        assert!(both.same_layout(&other_bounds));
+        let d = both.layout_difference(&lidar_only).unwrap();
+        assert!(d.contains("STEREO_CAMERAS") && d.contains("no such sensor"), "{d}");
+        let d = lidar_only.layout_difference(&both).unwrap();
+        assert!(d.contains("STEREO_CAMERAS") && d.contains("did not use"), "{d}");
+        let d = both
+            .layout_difference(&ObsSpec::new(&[lidar.clone(), stereo(80)]))
+            .unwrap();
+        assert!(d.contains("2×120×160 vs 2×120×80"), "{d}");
+        let d = both.layout_difference(&ObsSpec::new(&[stereo(160), lidar])).unwrap();
+        assert!(d.contains("another order"), "{d}");
     }
 
     #[test]

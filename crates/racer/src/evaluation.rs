@@ -16,13 +16,12 @@
 //! seeded), and the project criterion (5 consecutive episodes at 100 % progress, in episode
 //! order).
 
-use crate::experiment::Experiment;
+use crate::experiment::{Experiment, Origin};
 use crate::results::{EpisodeResult, Estimate, EvalCell, EvalResults};
 use crate::stats::{bootstrap_mean, consecutive_completions, RESAMPLES};
 use anyhow::Context;
-use racer_rl::policy::ActionKind;
+use racer_rl::checkpoint::LoadedPolicy;
 use racer_rl::ppo::{act, ActBuffers};
-use racer_rl::Trainer;
 use racer_sim::config::{EnvConfig, RaceType};
 use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::episode::EpisodeStatus;
@@ -54,47 +53,23 @@ pub fn race_name(r: RaceType) -> &'static str {
 pub struct Agent {
     pub name: String,
     pub checkpoint: PathBuf,
-    pub trainer: Trainer,
+    pub policy: LoadedPolicy,
     /// Sensors, camera, action space etc. of its training env.
     pub env: EnvConfig,
 }
 
 impl Agent {
-    /// Loads a checkpoint. The env settings come from `config` (an experiment TOML), else the
-    /// stage's `config.toml` (the checkpoint's `../../config.toml`), else the simulator's
-    /// defaults with the checkpoint's `sensor` and `action_space`.
+    /// Loads a checkpoint and the env settings it was trained with
+    /// ([`agent_env_config`]).
     pub fn load(name: &str, checkpoint: &Path, config: Option<&Path>) -> anyhow::Result<Agent> {
-        let trainer =
-            Trainer::resume(checkpoint).with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
-        let stage_cfg = checkpoint
-            .parent()
-            .and_then(Path::parent)
-            .map(|d| d.join("config.toml"))
-            .filter(|p| p.is_file());
-        let env = match config.map(Path::to_path_buf).or(stage_cfg) {
-            Some(p) => {
-                let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
-                let table: toml::Table = text.parse().with_context(|| format!("parsing {}", p.display()))?;
-                Experiment::from_table(&table, &p.display().to_string(), "experiment")?.env
-            }
-            None => {
-                let meta = racer_rl::checkpoint::read_meta(checkpoint)?;
-                let mut env = EnvConfig::default();
-                if let Some(md) = meta.model_metadata {
-                    if let Some(s) = md.get("sensor") {
-                        env.sensor = serde_json::from_value(s.clone()).context("model_metadata.sensor")?;
-                    }
-                    if let Some(a) = md.get("action_space") {
-                        env.action_space = serde_json::from_value(a.clone()).context("model_metadata.action_space")?;
-                    }
-                }
-                env
-            }
-        };
+        let meta = racer_rl::checkpoint::read_meta(checkpoint)?;
+        let policy = LoadedPolicy::load(checkpoint, meta.config.device)
+            .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
+        let env = agent_env_config(checkpoint, config)?;
         Ok(Agent {
             name: name.to_string(),
             checkpoint: checkpoint.to_path_buf(),
-            trainer,
+            policy,
             env,
         })
     }
@@ -121,6 +96,7 @@ impl Agent {
     ) -> anyhow::Result<Vec<EpisodeResult>> {
         let shared =
             EnvShared::new(cfg).with_context(|| format!("building the evaluation env on {}", cfg.world_name))?;
+        check_agent_fits(&self.checkpoint, &self.policy, &shared)?;
         let n = episodes.max(1);
         let spec = shared.obs_spec().clone();
         let mut envs: Vec<RacerEnv> = (0..n).map(|k| RacerEnv::new(shared.clone(), seed, k, n)).collect();
@@ -134,22 +110,20 @@ impl Agent {
             obs.u8_row_mut(k).copy_from_slice(u);
         }
         let mut results: Vec<Option<EpisodeResult>> = vec![None; n];
-        let policy = self.trainer.policy();
+        let policy = &self.policy.policy;
         let kind = policy.action_kind();
         let mut rng = Pcg64::seed_from_u64(seed);
         let mut buf = ActBuffers::default();
         let mut commands = vec![racer_sim::action::Command::default(); n];
         while results.iter().any(Option::is_none) {
-            act(policy, &obs, self.trainer.device(), true, &mut rng, &mut buf);
+            act(policy, &obs, self.policy.device, true, &mut rng, &mut buf);
             for k in 0..n {
                 if results[k].is_some() {
                     continue;
                 }
-                commands[k] = match kind {
-                    ActionKind::Discrete(_) => envs[k].decode_discrete(buf.discrete[k]),
-                    ActionKind::Continuous(_) => envs[k].decode_continuous(&buf.continuous[2 * k..2 * k + 2]),
-                }
-                .map_err(|e| anyhow::anyhow!("evaluation env {k}: {e}"))?;
+                commands[k] = envs[k]
+                    .decode(&buf.actions(kind), k)
+                    .map_err(|e| anyhow::anyhow!("evaluation env {k}: {e}"))?;
             }
             let finished: Vec<Option<EpisodeResult>> = envs
                 .par_iter_mut()
@@ -190,6 +164,63 @@ impl Agent {
         }
         Ok(results.into_iter().flatten().collect())
     }
+}
+
+/// The env settings (sensors, camera, action space, …) a checkpoint was trained with:
+/// `config` if given (an experiment TOML such as the stage's own `config.toml`, or a bare
+/// `[env]`-style simulator TOML), else the stage's `config.toml` (the checkpoint's
+/// `../../config.toml`), else the simulator's defaults with the checkpoint's `sensor` and
+/// `action_space`.
+pub fn agent_env_config(checkpoint: &Path, config: Option<&Path>) -> anyhow::Result<EnvConfig> {
+    let stage_cfg = checkpoint
+        .parent()
+        .and_then(Path::parent)
+        .map(|d| d.join("config.toml"))
+        .filter(|p| p.is_file());
+    match config.map(Path::to_path_buf).or(stage_cfg) {
+        Some(p) => {
+            let file = p.display().to_string();
+            let text = std::fs::read_to_string(&p).with_context(|| format!("reading {file}"))?;
+            let table: toml::Table = text.parse().with_context(|| format!("parsing {file}"))?;
+            // An experiment has a name and keeps the simulator keys under [env].
+            if table.contains_key("name") || table.get("env").is_some_and(|v| v.is_table()) {
+                let origin = Origin::whole_file(&file, &text, "experiment".into());
+                Ok(Experiment::from_table_in(&table, &origin)?.env)
+            } else {
+                EnvConfig::from_toml_file(&p).with_context(|| format!("loading environment config {file}"))
+            }
+        }
+        None => {
+            let meta = racer_rl::checkpoint::read_meta(checkpoint)?;
+            let mut env = EnvConfig::default();
+            if let Some(md) = meta.model_metadata {
+                if let Some(s) = md.get("sensor") {
+                    env.sensor = serde_json::from_value(s.clone()).context("model_metadata.sensor")?;
+                }
+                if let Some(a) = md.get("action_space") {
+                    env.action_space = serde_json::from_value(a.clone()).context("model_metadata.action_space")?;
+                }
+            }
+            Ok(env)
+        }
+    }
+}
+
+/// The one check between a checkpoint's network and an env it is about to drive (eval, the
+/// pipeline's final evaluation, video): the error names the sensor or size that differs.
+pub fn check_agent_fits(checkpoint: &Path, policy: &LoadedPolicy, env: &EnvShared) -> anyhow::Result<()> {
+    racer_rl::checkpoint::check_env_fits(
+        (policy.observation_spec(), policy.action_spec()),
+        (env.obs_spec(), &env.action_space().spec()),
+    )
+    .map_err(|d| {
+        anyhow::anyhow!(
+            "checkpoint {} cannot drive this environment: {d}. Pass the experiment or environment TOML \
+             the agent was trained with (--config; the stage's config.toml is used when it lies beside \
+             checkpoints/): its sensors, [camera] size and action_space decide what the network reads",
+            checkpoint.display()
+        )
+    })
 }
 
 /// Summarises a cell's episodes (bootstrap seeds derived from `seed`).
@@ -338,10 +369,7 @@ pub fn write_results(dir: &Path, r: &EvalResults) -> anyhow::Result<()> {
 
 /// Writes a file under a temporary name and renames it into place.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
-    let tmp = path.with_file_name(format!(".tmp-{}-{name}", std::process::id()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+    racer_rl::files::write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
 /// A progress bar over evaluation episodes.

@@ -9,8 +9,8 @@
 //! # threads = 2           # env worker threads (default: one per core)
 //! device = "auto"         # auto | cpu | cuda
 //! iterations = 200
-//! eval_interval = 10      # evaluate every N iterations (0: never)
-//! eval_episodes = 10      # episodes per training-time evaluation
+//! eval_interval = 10      # evaluate every N iterations (at least 1)
+//! eval_episodes = 10      # episodes per training-time evaluation (0: no evaluation)
 //! checkpoint_interval = 10
 //! # init_from = "runs/x/checkpoints/iter_000200.json"  # or, in a manifest, an experiment name
 //! race_type = "time_trial" # time_trial | object_avoidance | head_to_bot (shorthand)
@@ -123,6 +123,101 @@ fn parse_table(text: &str, file: &str) -> anyhow::Result<toml::Table> {
     text.parse::<toml::Table>().map_err(|e| anyhow!("{file}: {e}"))
 }
 
+/// Where an experiment's keys were written, so that errors cite the user's file and line
+/// (`configs/x.toml:20: experiment `a`: `ppo.lr` ...`), even for a manifest experiment
+/// whose keys are merged from `[defaults]` and its own `[[experiment]]` table.
+#[derive(Debug, Clone)]
+pub struct Origin {
+    /// The file, as the user named it.
+    pub file: String,
+    /// "experiment `name`".
+    pub what: String,
+    /// The file's text; `None` gives no line numbers.
+    text: Option<String>,
+    /// Tables the keys may be written in, searched in order: `[]` is the whole file,
+    /// `["experiment", "3"]` the 4th `[[experiment]]`, `["defaults"]` the defaults.
+    roots: Vec<Vec<String>>,
+}
+
+impl Origin {
+    /// An experiment that is the whole of `file` (`racer train CONFIG`).
+    pub fn whole_file(file: &str, text: &str, what: String) -> Self {
+        Origin {
+            file: file.to_string(),
+            what,
+            text: Some(text.to_string()),
+            roots: vec![vec![]],
+        }
+    }
+
+    /// The `index`-th `[[experiment]]` of a manifest, over its `[defaults]`.
+    pub fn manifest_entry(file: &str, text: &str, index: usize, what: String) -> Self {
+        Origin {
+            file: file.to_string(),
+            what,
+            text: Some(text.to_string()),
+            roots: vec![vec!["experiment".into(), index.to_string()], vec!["defaults".into()]],
+        }
+    }
+
+    /// `file:line` of the dotted `key` (or of its nearest written parent), else `file`.
+    pub fn at(&self, key: &str) -> String {
+        match self.line_of(key) {
+            Some(l) => format!("{}:{l}", self.file),
+            None => self.file.clone(),
+        }
+    }
+
+    fn line_of(&self, key: &str) -> Option<usize> {
+        let text = self.text.as_deref()?;
+        let doc = toml_edit::ImDocument::parse(text).ok()?;
+        let segs: Vec<&str> = key.split('.').filter(|s| !s.is_empty()).collect();
+        for root in &self.roots {
+            let Some(mut table) = descend(doc.as_table(), root) else {
+                continue;
+            };
+            // The deepest segment of `key` written in this root: an unknown key's own line,
+            // or the line of the table it should have been in.
+            let mut found = None;
+            for (i, seg) in segs.iter().enumerate() {
+                let Some((k, item)) = table.get_key_value(seg) else {
+                    break;
+                };
+                let span = k.span().or_else(|| item.span());
+                if let Some(sp) = span {
+                    found = Some(sp.start);
+                }
+                match item.as_table_like() {
+                    Some(t) if i + 1 < segs.len() => table = t,
+                    _ => break,
+                }
+            }
+            if let Some(pos) = found {
+                return Some(text[..pos.min(text.len())].matches('\n').count() + 1);
+            }
+        }
+        None
+    }
+}
+
+/// The table at `path` (`["experiment", "3"]` indexes an array of tables).
+fn descend<'a>(root: &'a toml_edit::Table, path: &[String]) -> Option<&'a dyn toml_edit::TableLike> {
+    let mut t: &dyn toml_edit::TableLike = root;
+    let mut i = 0;
+    while i < path.len() {
+        let item = t.get(&path[i])?;
+        if let Some(arr) = item.as_array_of_tables() {
+            let k: usize = path.get(i + 1)?.parse().ok()?;
+            t = arr.get(k)?;
+            i += 2;
+        } else {
+            t = item.as_table_like()?;
+            i += 1;
+        }
+    }
+    Some(t)
+}
+
 /// The `[env]` keys that override a `race_type` shorthand when given explicitly.
 const RACE_KEYS: &[(&str, &str)] = &[
     ("number_of_obstacles", "NUMBER_OF_OBSTACLES"),
@@ -132,11 +227,21 @@ const RACE_KEYS: &[(&str, &str)] = &[
 ];
 
 impl Experiment {
-    /// Builds an experiment from a (merged) TOML table; `file` and `what` name it in errors.
-    pub fn from_table(table: &toml::Table, file: &str, what: &str) -> anyhow::Result<Self> {
-        // Re-serialise so that toml's errors point at the offending line (which names the key).
-        let text = toml::to_string(table).map_err(|e| anyhow!("{file}: {what}: {e}"))?;
-        let mut exp: Experiment = toml::from_str(&text).map_err(|e| anyhow!("{file}: {what}: {e}"))?;
+    /// Builds an experiment from a (merged) TOML table; errors cite `origin`'s file and the
+    /// line of the offending key.
+    pub fn from_table_in(table: &toml::Table, origin: &Origin) -> anyhow::Result<Self> {
+        let value = toml::Value::Table(table.clone());
+        let mut exp: Experiment = serde_path_to_error::deserialize(value).map_err(|e| {
+            let key = e.path().to_string();
+            let key = if key == "." { String::new() } else { key };
+            let at = origin.at(&key);
+            let inner = e.into_inner();
+            if key.is_empty() {
+                anyhow!("{at}: {}: {inner}", origin.what)
+            } else {
+                anyhow!("{at}: {}: `{key}`: {inner}", origin.what)
+            }
+        })?;
         if let Some(rt) = exp.race_type {
             let explicit = table.get("env").and_then(|v| v.as_table()).cloned().unwrap_or_default();
             let user = exp.env.clone();
@@ -162,17 +267,19 @@ impl Experiment {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading experiment config {file}"))?;
         let table = parse_table(&text, &file)?;
         let name = table.get("name").and_then(|v| v.as_str()).unwrap_or("?").to_string();
-        let exp = Self::from_table(&table, &file, &format!("experiment `{name}`"))?;
-        exp.validate(&file, true)?;
+        let origin = Origin::whole_file(&file, &text, format!("experiment `{name}`"));
+        let exp = Self::from_table_in(&table, &origin)?;
+        exp.validate(&origin, true)?;
         Ok(exp)
     }
 
-    /// Checks every value that cannot work; errors name the file, the experiment, the key
-    /// and what was expected. `init_is_path`: `init_from` must be an existing file or stage
-    /// directory (single-experiment files; in a manifest names are resolved separately).
-    pub fn validate(&self, file: &str, init_is_path: bool) -> anyhow::Result<()> {
+    /// Checks every value that cannot work; errors name the file and line, the experiment,
+    /// the key and what was expected. `init_is_path`: `init_from` must be an existing file or
+    /// stage directory (single-experiment files; in a manifest names are resolved separately).
+    pub fn validate(&self, origin: &Origin, init_is_path: bool) -> anyhow::Result<()> {
         let name = &self.name;
-        let err = |key: &str, msg: String| anyhow!("{file}: experiment `{name}`: `{key}` {msg}");
+        let what = &origin.what;
+        let err = |key: &str, msg: String| anyhow!("{}: {what}: `{key}` {msg}", origin.at(key));
         if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
             return Err(err(
                 "name",
@@ -188,80 +295,29 @@ impl Experiment {
         if self.threads == Some(0) {
             return Err(err("threads", "= 0: expected at least 1 (or leave it out)".into()));
         }
-        if self.eval_interval > 0 && self.eval_episodes == 0 {
+        if self.checkpoint_interval == 0 {
             return Err(err(
-                "eval_episodes",
-                "= 0: expected at least 1 when eval_interval > 0".into(),
+                "checkpoint_interval",
+                "= 0: expected at least 1 (iterations between checkpoints; the paper uses 10)".into(),
             ));
         }
-        let p = &self.ppo;
-        let pos = |x: f64| x.is_finite() && x > 0.0;
-        if !pos(p.learning_rate) {
+        if self.eval_interval == 0 {
             return Err(err(
-                "ppo.learning_rate",
-                format!(
-                    "= {}: expected a positive number (the paper uses 3e-4)",
-                    p.learning_rate
-                ),
+                "eval_interval",
+                "= 0: expected at least 1 (iterations between training-time evaluations; to turn \
+                 them off, set eval_episodes = 0)"
+                    .into(),
             ));
         }
-        if !pos(p.adam_eps) {
-            return Err(err(
-                "ppo.adam_eps",
-                format!("= {}: expected a positive number", p.adam_eps),
-            ));
-        }
-        if !pos(p.clip_range) {
-            return Err(err(
-                "ppo.clip_range",
-                format!("= {}: expected a positive number (0.2)", p.clip_range),
-            ));
-        }
-        if !pos(p.max_grad_norm) {
-            return Err(err(
-                "ppo.max_grad_norm",
-                format!("= {}: expected a positive number (0.5)", p.max_grad_norm),
-            ));
-        }
-        for (k, v) in [("ppo.ent_coef", p.ent_coef), ("ppo.vf_coef", p.vf_coef)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(err(k, format!("= {v}: expected a number ≥ 0")));
+        self.ppo.validate(self.num_envs).map_err(|e| match e {
+            racer_rl::RlError::InvalidField { field, value, expected } => {
+                err(&field, format!("= {value}: expected {expected}"))
             }
-        }
-        for (k, v) in [("ppo.gamma", p.gamma), ("ppo.gae_lambda", p.gae_lambda)] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(err(k, format!("= {v}: expected a number in [0, 1]")));
-            }
-        }
-        if p.epochs == 0 {
-            return Err(err("ppo.epochs", "= 0: expected at least 1".into()));
-        }
-        if p.rollout_steps == 0 || p.rollout_steps % self.num_envs != 0 {
-            return Err(err(
-                "ppo.rollout_steps",
-                format!(
-                    "= {}: expected a positive multiple of num_envs = {}",
-                    p.rollout_steps, self.num_envs
-                ),
-            ));
-        }
-        if p.minibatch_size == 0 || p.minibatch_size > p.rollout_steps {
-            return Err(err(
-                "ppo.minibatch_size",
-                format!(
-                    "= {}: expected 1 ..= ppo.rollout_steps = {}",
-                    p.minibatch_size, p.rollout_steps
-                ),
-            ));
-        }
-        if let Some(kl) = p.target_kl {
-            if !pos(kl) {
-                return Err(err("ppo.target_kl", format!("= {kl}: expected a positive number")));
-            }
-        }
+            other => anyhow!("{}: {what}: {other}", origin.at("ppo")),
+        })?;
         self.env.validate().map_err(|e| match e {
             ConfigError::Invalid { field, message } => err(&format!("env.{field}"), format!(": {message}")),
-            other => anyhow!("{file}: experiment `{name}`: [env]: {other}"),
+            other => anyhow!("{}: {what}: [env]: {other}", origin.at("env")),
         })?;
         // Building the env resolves the track (built-in name or waypoint file) and the sensors.
         EnvShared::new(&self.env).map_err(|e| {
@@ -393,8 +449,9 @@ impl Manifest {
             };
             let mut merged = defaults.clone();
             merge_tables(&mut merged, t);
-            let exp = Experiment::from_table(&merged, file, &format!("experiment `{name}`"))?;
-            exp.validate(file, false)?;
+            let origin = Origin::manifest_entry(file, text, i, format!("experiment `{name}`"));
+            let exp = Experiment::from_table_in(&merged, &origin)?;
+            exp.validate(&origin, false)?;
             if experiments.iter().any(|x: &Experiment| x.name == exp.name) {
                 bail!("{file}: experiment `{name}`: `name` is used twice: expected unique names");
             }
@@ -500,7 +557,7 @@ impl Manifest {
             e.env.camera.width = 80;
             e.env.camera.height = 60;
             e.eval_interval = 2;
-            e.eval_episodes = 2;
+            e.eval_episodes = e.eval_episodes.min(2);
             e.checkpoint_interval = 2;
         }
         self.final_eval_episodes = 5;
@@ -627,9 +684,65 @@ ppo.learning_rate = 1e-3
         for e in &m.experiments {
             let text = e.to_toml().unwrap();
             let t = parse_table(&text, "x").unwrap();
-            let back = Experiment::from_table(&t, "x", "x").unwrap();
+            let back = Experiment::from_table_in(&t, &Origin::whole_file("x", &text, "x".into())).unwrap();
             assert_eq!(&back, e);
         }
+    }
+
+    #[test]
+    fn absurd_hyperparameters_and_intervals_are_rejected_with_the_range() {
+        let one = |extra: &str| with(&format!("[[experiment]]\nname = \"a\"\n{extra}\n"));
+        // Issue 8: 1e30 used to pass and turn every weight into NaN.
+        expect_err(
+            &one("ppo.learning_rate = 1e30"),
+            &["ppo.learning_rate", "1e30", "0 < learning_rate ≤ 0.1", "3e-4"],
+        );
+        expect_err(&one("ppo.adam_eps = 1e9"), &["ppo.adam_eps", "≤ 1"]);
+        expect_err(&one("ppo.ent_coef = 1e12"), &["ppo.ent_coef", "≤ 100"]);
+        expect_err(&one("ppo.max_grad_norm = inf"), &["ppo.max_grad_norm", "≤ 1e6"]);
+        expect_err(&one("ppo.clip_range = nan"), &["ppo.clip_range", "0 < clip_range"]);
+        expect_err(&one("ppo.epochs = 100000"), &["ppo.epochs", "1 ..= 1000"]);
+        expect_err(
+            &one("checkpoint_interval = 0"),
+            &["bad.toml", "`checkpoint_interval`", "at least 1"],
+        );
+        expect_err(&one("eval_interval = 0"), &["`eval_interval`", "eval_episodes = 0"]);
+        // The way to turn training-time evaluation off.
+        assert!(manifest(&one("eval_episodes = 0")).is_ok());
+    }
+
+    #[test]
+    fn errors_cite_the_line_of_the_users_file() {
+        // Issue 8: a bad key on line 20 was reported at "line 9" of a rewritten text.
+        let body = format!(
+            "{BASE}\n[[experiment]]\nname = \"a\"\n\n[[experiment]]\nname = \"b\"\nseed = 3\n\n\n\n\nppo.lr = 1e-4\n"
+        );
+        let line = body.lines().position(|l| l.starts_with("ppo.lr")).unwrap() + 1;
+        assert_eq!(line, 20);
+        expect_err(
+            &body,
+            &["bad.toml:20:", "experiment `b`", "`ppo.lr`", "unknown field `lr`"],
+        );
+        // A value error in [defaults] is cited where the defaults write it.
+        let body = format!("{BASE}ppo.gamma = 2.0\n[[experiment]]\nname = \"a\"\n");
+        let line = body.lines().position(|l| l.starts_with("ppo.gamma")).unwrap() + 1;
+        expect_err(&body, &[&format!("bad.toml:{line}:"), "`ppo.gamma`", "[0, 1]"]);
+        // A type error in a table header form, in the experiment's own table.
+        let body = with("[[experiment]]\nname = \"a\"\n[experiment.ppo]\nepochs = \"four\"\n");
+        let line = body.lines().position(|l| l.starts_with("epochs")).unwrap() + 1;
+        expect_err(&body, &[&format!("bad.toml:{line}:"), "`ppo.epochs`", "invalid type"]);
+        // A single-experiment file.
+        let dir = std::env::temp_dir().join(format!("racer-exp-line-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("exp.toml");
+        std::fs::write(
+            &f,
+            "name = \"x\"\niterations = 2\n\n[env]\nsensor = [\"LIDAR\"]\nbogus_key = 1\n",
+        )
+        .unwrap();
+        let e = format!("{:#}", Experiment::from_file(&f).unwrap_err());
+        assert!(e.contains("exp.toml:6:") && e.contains("`env.bogus_key`"), "{e}");
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]
@@ -637,7 +750,13 @@ ppo.learning_rate = 1e-3
         let one = |extra: &str| with(&format!("[[experiment]]\nname = \"a\"\n{extra}\n"));
         expect_err(
             &one("ppo.learning_rate = -0.1"),
-            &["bad.toml", "`a`", "ppo.learning_rate", "-0.1", "positive"],
+            &[
+                "bad.toml",
+                "`a`",
+                "ppo.learning_rate",
+                "-0.1",
+                "0 < learning_rate ≤ 0.1",
+            ],
         );
         expect_err(
             &one("ppo.minibatch_size = 128"),

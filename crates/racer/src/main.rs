@@ -6,6 +6,7 @@ mod evaluation;
 mod experiment;
 mod pictures;
 mod results;
+mod run_lock;
 mod stats;
 mod training;
 

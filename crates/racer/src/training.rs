@@ -9,21 +9,27 @@
 //! A warm start (`init_from`) loads weights only, with a fresh Adam and counters at 0 (paper
 //! §4.1), and is recorded as `checkpoints/iter_000000` (the loaded weights, iteration 0).
 //!
-//! **Resume is exact**: the training envs are rebuilt (same seed) after every checkpoint, so
-//! the env state at a checkpoint boundary is a function of the seed and the iteration; with
-//! the learner's exact resume (weights, Adam, RNG, counters) a run stopped at any moment and
-//! resumed from its last checkpoint produces the same weights as an uninterrupted run.
-//! Metric rows logged after that checkpoint are dropped on resume, so each iteration appears
-//! once.
+//! The loop itself is [`racer_rl::run`]: **resume is exact** (see there). Metric rows and
+//! TensorBoard events logged after the resumed checkpoint are dropped, so each iteration
+//! appears once. The episode-statistics window is part of the checkpoint, so the resumed rows equal
+//! the uninterrupted run's in every column but the wall-clock ones (`time/fps`,
+//! `time/*_seconds`).
+//!
+//! **Failures lose nothing**: the stage directory is locked for the run ([`RunLock`]); a
+//! non-finite loss, gradient or weight stops the run before anything is saved, and any
+//! failure inside the training loop writes `checkpoints/LAST_GOOD` (the newest checkpoint,
+//! every one of which has finite weights) and names it in the error.
 
 use crate::evaluation::write_atomic;
 use crate::experiment::Experiment;
+use crate::run_lock::RunLock;
 use anyhow::{bail, Context};
-use racer_rl::{evaluate, LoadMode, MetricsLogger, Trainer, TrainerConfig};
+use racer_rl::run::{run, EnvFactory, RunOptions};
+use racer_rl::{LoadMode, MetricsLogger, Trainer, TrainerConfig};
 use racer_sim::env::EnvShared;
 use racer_sim::vec_env::VecEnv;
+use racer_sim::vector::VectorEnv;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// Seed offset of the training-time evaluation env.
 pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
@@ -32,8 +38,10 @@ pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
 pub const TRAIN_EVAL_MAX_STEPS: u64 = 5_000;
 
 /// Drops metric rows with `time/iterations > iteration` from `progress.csv` and
-/// `progress.jsonl`; returns the last kept row's `time/wall_seconds`.
-fn truncate_logs(dir: &Path, iteration: u64) -> anyhow::Result<f64> {
+/// `progress.jsonl`, and events after `global_step` from the TensorBoard files; returns the
+/// last kept row's `time/wall_seconds`.
+fn truncate_logs(dir: &Path, iteration: u64, global_step: u64) -> anyhow::Result<f64> {
+    racer_rl::tensorboard::truncate_events(dir, global_step as i64)?;
     let mut wall = 0.0;
     let csv = dir.join("progress.csv");
     if let Ok(text) = std::fs::read_to_string(&csv) {
@@ -76,6 +84,27 @@ fn truncate_logs(dir: &Path, iteration: u64) -> anyhow::Result<f64> {
     Ok(wall)
 }
 
+/// Writes `ckdir/LAST_GOOD` naming `last` (the newest checkpoint before a failure) and adds
+/// it to `err`, so the user knows which checkpoint to go back to.
+fn mark_last_good(ckdir: &Path, last: Option<&Path>, err: anyhow::Error) -> anyhow::Error {
+    let Some(last) = last else {
+        return err.context("training stopped before its first checkpoint; nothing was saved");
+    };
+    let abs = last.canonicalize().unwrap_or(last.to_path_buf());
+    let marker = ckdir.join("LAST_GOOD");
+    match write_atomic(&marker, format!("{}\n", abs.display()).as_bytes()) {
+        Ok(()) => err.context(format!(
+            "training stopped; the last good checkpoint is {} (named in {})",
+            abs.display(),
+            marker.display()
+        )),
+        Err(_) => err.context(format!(
+            "training stopped; the last good checkpoint is {}",
+            abs.display()
+        )),
+    }
+}
+
 /// Prints a line above the bar (or plainly when the bar is hidden, e.g. in a log file).
 pub fn say(pb: &indicatif::ProgressBar, line: String) {
     if pb.is_hidden() {
@@ -90,8 +119,12 @@ pub fn say(pb: &indicatif::ProgressBar, line: String) {
 /// without it a directory that already has checkpoints is an error. Returns the final
 /// checkpoint's JSON path.
 pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bool) -> anyhow::Result<PathBuf> {
+    let _lock = RunLock::acquire(dir)?;
     let done_path = dir.join("DONE");
     let ckdir = dir.join("checkpoints");
+    for d in [dir, ckdir.as_path()] {
+        racer_rl::files::remove_temporaries(d)?;
+    }
     let latest = racer_rl::checkpoint::latest_in(&ckdir)?;
     if resume && done_path.is_file() {
         let text = std::fs::read_to_string(&done_path).with_context(|| format!("reading {}", done_path.display()))?;
@@ -110,9 +143,7 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
     write_atomic(&dir.join("config.toml"), resolved.to_toml()?.as_bytes())?;
 
     let shared = EnvShared::new(&exp.env).with_context(|| format!("building the env of `{}`", exp.name))?;
-    let make_env = || VecEnv::from_shared(shared.clone(), exp.num_envs, exp.seed, exp.threads);
-    let mut env = make_env();
-    let eval_shared = if exp.eval_interval > 0 {
+    let eval_shared = if exp.eval_episodes > 0 {
         let mut cfg = exp.env.clone().for_evaluation();
         cfg.change_start_position = true; // env k starts at k/N of the lap
         cfg.start_position = 0.0;
@@ -129,7 +160,7 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
     let mut trainer = match (&latest, resume) {
         (Some(ck), true) => {
             let t = Trainer::resume(ck).with_context(|| format!("resuming from {}", ck.display()))?;
-            wall0 = truncate_logs(dir, t.iteration())?;
+            wall0 = truncate_logs(dir, t.iteration(), t.global_step())?;
             println!(
                 "{}: resuming from {} (iteration {}, {} steps)",
                 exp.name,
@@ -147,7 +178,7 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
                 device: exp.device,
             };
             // A fresh start forgets rows of an attempt killed before its first checkpoint.
-            truncate_logs(dir, 0)?;
+            truncate_logs(dir, 0, 0)?;
             let spec = shared.obs_spec().clone();
             let mut t = Trainer::new(cfg, &spec, &shared.action_space().spec())?;
             if let Some(init) = init {
@@ -169,68 +200,73 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
     );
     pb.set_prefix(exp.name.clone());
     pb.set_position(trainer.iteration().min(total));
-    let t0 = Instant::now();
-    let mut last_ck = latest.clone().filter(|_| resume);
-    let mut last_eval: Option<f64> = None;
-    while trainer.iteration() < total {
-        let stats = trainer.train_iteration(&mut env)?;
-        let mut scalars = stats.scalars();
-        scalars.push(("time/wall_seconds".into(), wall0 + t0.elapsed().as_secs_f64()));
-        let mut eval_prog = None;
-        if let Some(es) = &eval_shared {
-            if stats.iteration % exp.eval_interval == 0 {
-                let mut eval_env = VecEnv::from_shared(es.clone(), exp.eval_episodes, eval_seed, exp.threads);
-                let ev = evaluate(
-                    trainer.policy(),
-                    trainer.device(),
-                    &mut eval_env,
-                    exp.eval_episodes,
-                    eval_seed,
-                    true,
-                )?;
-                eval_prog = ev.metric_means.iter().find(|(k, _)| k == "progress").map(|(_, v)| *v);
-                last_eval = eval_prog.or(last_eval);
-                scalars.extend(ev.scalars());
-            }
-        }
-        logger.log(stats.global_step, &scalars)?;
-        let finished = trainer.iteration() >= total;
-        let due = exp.checkpoint_interval > 0 && stats.iteration % exp.checkpoint_interval == 0;
-        if due || finished {
-            let stem = format!("iter_{:06}", stats.iteration);
-            last_ck = Some(trainer.save_checkpoint(&ckdir, &stem, Some(exp.model_metadata()))?);
-            // Exact resume: the env state after a checkpoint depends only on the seed.
-            env = make_env();
-            trainer.reset_rollout_state();
-        }
-        let race = |k: &str| stats.race.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
-        let rew = stats.ep_rew_mean.map_or("-".into(), |r| format!("{r:.1}"));
-        let prog = race("race/progress_mean").map_or("-".into(), |p| format!("{p:.1}%"));
-        let eval = eval_prog.map_or("-".into(), |p| format!("{p:.1}%"));
-        say(
-            &pb,
-            format!(
-                "{} it {}/{} steps {} rew {} prog {} eval {} kl {:.3} fps {:.0}",
-                exp.name, stats.iteration, total, stats.global_step, rew, prog, eval, stats.mean.approx_kl, stats.fps
-            ),
-        );
-        pb.set_position(stats.iteration);
-        pb.set_message(format!(
-            "rew {rew} prog {prog} eval {} fps {:.0}",
-            last_eval.map_or("-".into(), |p| format!("{p:.1}%")),
-            stats.fps
-        ));
-    }
-    pb.finish_and_clear();
-    let final_ck = match last_ck {
-        Some(c) => c,
-        // Already at `iterations` when resumed (killed between the last checkpoint and DONE).
-        None => trainer.save_checkpoint(
-            &ckdir,
-            &format!("iter_{:06}", trainer.iteration()),
-            Some(exp.model_metadata()),
-        )?,
+    let opts = RunOptions {
+        iterations: total,
+        eval_interval: exp.eval_interval,
+        eval_episodes: exp.eval_episodes,
+        eval_seed,
+        checkpoint_interval: exp.checkpoint_interval,
+        checkpoint_dir: ckdir.clone(),
+        model_metadata: Some(exp.model_metadata()),
+        wall_seconds_offset: wall0,
     };
+    let mut make_env =
+        || -> Box<dyn VectorEnv> { Box::new(VecEnv::from_shared(shared.clone(), exp.num_envs, exp.seed, exp.threads)) };
+    let mut make_eval_env = eval_shared.map(|es| {
+        move || -> Box<dyn VectorEnv> {
+            Box::new(VecEnv::from_shared(
+                es.clone(),
+                exp.eval_episodes,
+                eval_seed,
+                exp.threads,
+            ))
+        }
+    });
+    // The newest checkpoint on disk: the resumed one, the warm start's iter_000000, or none.
+    let mut last_ck = racer_rl::checkpoint::latest_in(&ckdir)?;
+    let mut last_eval: Option<f64> = None;
+    let result = run(
+        &mut trainer,
+        &mut make_env,
+        make_eval_env.as_mut().map(|f| f as EnvFactory<'_>),
+        &mut logger,
+        &opts,
+        &mut last_ck,
+        |r| {
+            let stats = r.stats;
+            let eval_prog = r
+                .eval
+                .and_then(|ev| ev.metric_means.iter().find(|(k, _)| k == "progress").map(|(_, v)| *v));
+            last_eval = eval_prog.or(last_eval);
+            let race = |k: &str| stats.race.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
+            let rew = stats.ep_rew_mean.map_or("-".into(), |r| format!("{r:.1}"));
+            let prog = race("race/progress_mean").map_or("-".into(), |p| format!("{p:.1}%"));
+            let eval = eval_prog.map_or("-".into(), |p| format!("{p:.1}%"));
+            say(
+                &pb,
+                format!(
+                    "{} it {}/{} steps {} rew {} prog {} eval {} kl {:.3} fps {:.0}",
+                    exp.name,
+                    stats.iteration,
+                    total,
+                    stats.global_step,
+                    rew,
+                    prog,
+                    eval,
+                    stats.mean.approx_kl,
+                    stats.fps
+                ),
+            );
+            pb.set_position(stats.iteration);
+            pb.set_message(format!(
+                "rew {rew} prog {prog} eval {} fps {:.0}",
+                last_eval.map_or("-".into(), |p| format!("{p:.1}%")),
+                stats.fps
+            ));
+        },
+    );
+    pb.finish_and_clear();
+    let final_ck = result.map_err(|e| mark_last_good(&ckdir, last_ck.as_deref(), anyhow::Error::new(e)))?;
     let abs = final_ck.canonicalize().unwrap_or(final_ck.clone());
     write_atomic(&done_path, format!("{}\n", abs.display()).as_bytes())?;
     println!("{}: done, final checkpoint {}", exp.name, abs.display());

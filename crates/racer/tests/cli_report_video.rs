@@ -76,7 +76,7 @@ fn video_of_a_checkpoint() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(
-        stderr.contains("does not match checkpoint") && stderr.contains("--config"),
+        stderr.contains("cannot drive this environment") && stderr.contains("--config"),
         "{stderr}"
     );
     let _ = std::fs::remove_dir_all(dir);

@@ -1,6 +1,9 @@
-//! End to end: a tiny two-stage manifest through `racer pipeline`, with a warm start, an
-//! interrupted-and-resumed run compared with an uninterrupted one, and the evaluation files.
-//! LiDAR-only, 2 envs, 64-step rollouts: about a minute in release on 2 cores.
+//! End to end: a tiny two-stage manifest through `racer pipeline`, with a warm start, the
+//! evaluation files, and fault injection: a run killed with SIGKILL five times (from
+//! outside at a checkpoint, then through `RACER_FAULT` during an iteration, between a
+//! checkpoint's weight files and its JSON, and during the final evaluation) and resumed
+//! each time ends with the same weights, logs and results as the uninterrupted run.
+//! LiDAR-only, 2 envs, 64-step rollouts: about a minute and a half in release on 2 cores.
 
 #[path = "../src/results.rs"]
 #[allow(dead_code)]
@@ -20,7 +23,7 @@ final_eval_max_steps = 400
 num_envs = 2
 threads = 1
 device = "cpu"
-eval_interval = 0
+eval_episodes = 0
 checkpoint_interval = 2
 env.sensor = ["LIDAR"]
 ppo.rollout_steps = 64
@@ -50,8 +53,67 @@ fn setup(name: &str) -> (PathBuf, PathBuf) {
 
 fn racer() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_racer"));
-    c.env("OMP_NUM_THREADS", "1");
+    c.env("OMP_NUM_THREADS", "1").env_remove("RACER_FAULT");
     c
+}
+
+/// Runs the pipeline with `RACER_FAULT=fault` and checks that it died by SIGKILL.
+fn run_killed_at(m: &Path, fault: &str) {
+    use std::os::unix::process::ExitStatusExt;
+    let out = racer()
+        .arg("pipeline")
+        .arg(m)
+        .env("RACER_FAULT", fault)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.signal(),
+        Some(9),
+        "RACER_FAULT={fault}: expected death by SIGKILL, got {:?}:\n{}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Columns that measure time, not learning: they differ between any two runs.
+const WALL_CLOCK: [&str; 4] = [
+    "time/fps",
+    "time/rollout_seconds",
+    "time/update_seconds",
+    "time/wall_seconds",
+];
+
+/// progress.csv as rows of (column, cell), without the wall-clock columns.
+fn csv_without_wall_clock(p: &Path) -> Vec<Vec<(String, String)>> {
+    let text = std::fs::read_to_string(p).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(str::to_string).collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(str::to_string))
+                .filter(|(c, _)| !WALL_CLOCK.contains(&c.as_str()))
+                .collect()
+        })
+        .collect()
+}
+
+/// progress.jsonl as JSON objects, without the wall-clock keys.
+fn jsonl_without_wall_clock(p: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            for k in WALL_CLOCK {
+                v.as_object_mut().unwrap().remove(k);
+            }
+            v
+        })
+        .collect()
 }
 
 fn run_ok(m: &Path) {
@@ -159,7 +221,7 @@ fn pipeline_end_to_end_with_warm_start_and_exact_resume() {
         );
         std::thread::sleep(Duration::from_millis(5));
     }
-    child.kill().unwrap();
+    child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     assert!(
         !b.join("first/DONE").exists(),
@@ -167,22 +229,62 @@ fn pipeline_end_to_end_with_warm_start_and_exact_resume() {
     );
     let before = iterations_column(&b.join("first/progress.csv"));
     assert!(!before.is_empty() && before.len() < 6, "{before:?}");
+    // Killed after an update, before its metrics row and checkpoint (the 2nd iteration of
+    // this process, after resuming from iteration 2 or 4) ...
+    run_killed_at(&mb, "iteration@2");
+    // ... between the weight files of the next checkpoint and its JSON ...
+    run_killed_at(&mb, "checkpoint_weights@1");
+    // ... and after the first cell of the final evaluation.
+    run_killed_at(&mb, "final_evaluation@1");
+    assert!(b.join("second/DONE").is_file() && !b.join("eval/results.json").exists());
     let out = racer().arg("pipeline").arg(&mb).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let log = String::from_utf8_lossy(&out.stdout);
-    assert!(log.contains("first: resuming from"), "{log}");
-    // Each iteration logged once, in order, across the two processes.
+    assert!(log.contains("first: already done"), "{log}");
+    // Each iteration logged once, in order, across the processes.
     assert_eq!(iterations_column(&b.join("first/progress.csv")), vec![1, 2, 3, 4, 5, 6]);
-    // Resume is exact: the same final weights as the uninterrupted run, in both stages.
-    for f in [
-        "first/checkpoints/iter_000006.safetensors",
-        "second/checkpoints/iter_000003.safetensors",
-    ] {
+    // Resume is exact: the same weights and Adam state as the uninterrupted run at every
+    // checkpoint, in both stages ...
+    for (stage, its) in [("first", &[2, 4, 6][..]), ("second", &[0, 2, 3][..])] {
+        for it in its {
+            for ext in ["safetensors", "adam.safetensors"] {
+                let f = format!("{stage}/checkpoints/iter_{it:06}.{ext}");
+                assert_eq!(
+                    std::fs::read(a.join(&f)).unwrap(),
+                    std::fs::read(b.join(&f)).unwrap(),
+                    "{f} differs between the resumed and the uninterrupted run"
+                );
+            }
+        }
+        // ... the same logs, every column but the wall-clock ones ...
         assert_eq!(
-            std::fs::read(a.join(f)).unwrap(),
-            std::fs::read(b.join(f)).unwrap(),
-            "{f} differs between the resumed and the uninterrupted run"
+            csv_without_wall_clock(&a.join(stage).join("progress.csv")),
+            csv_without_wall_clock(&b.join(stage).join("progress.csv")),
+            "{stage}/progress.csv differs"
         );
+        assert_eq!(
+            jsonl_without_wall_clock(&a.join(stage).join("progress.jsonl")),
+            jsonl_without_wall_clock(&b.join(stage).join("progress.jsonl")),
+            "{stage}/progress.jsonl differs"
+        );
+    }
+    // ... and the same final evaluation.
+    let cells = |d: &Path| json(&d.join("eval/results.json"))["cells"].clone();
+    assert_eq!(cells(&a), cells(&b), "results.json cells differ");
+    // No temporary or empty files were left behind by the kills.
+    for stage in ["first", "second"] {
+        for dir in [b.join(stage), b.join(stage).join("checkpoints")] {
+            for e in std::fs::read_dir(&dir).unwrap() {
+                let e = e.unwrap();
+                let name = e.file_name().to_string_lossy().into_owned();
+                let len = e.metadata().unwrap().len();
+                assert!(
+                    name == ".racer.lock" || (!name.starts_with(".tmp-") && len > 0),
+                    "leftover {}/{name} ({len} bytes)",
+                    dir.display()
+                );
+            }
+        }
     }
     // Running a finished pipeline again skips every stage.
     let out = racer().arg("pipeline").arg(&mb).arg("--no-eval").output().unwrap();

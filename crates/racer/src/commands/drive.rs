@@ -39,6 +39,9 @@ pub struct DriveArgs {
 }
 
 pub fn run(args: DriveArgs) -> anyhow::Result<()> {
+    if args.max_steps == 0 {
+        anyhow::bail!("--max-steps must be at least 1");
+    }
     let mut cfg = load_env_config(args.config.as_deref())?;
     cfg.world_name = args.track.clone();
     cfg.reverse_dir = args.reverse;

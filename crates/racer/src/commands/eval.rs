@@ -46,6 +46,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         anyhow::bail!("--episodes must be at least 1");
     }
+    if args.max_steps == 0 || args.max_steps > MAX_EVAL_STEPS {
+        anyhow::bail!("--max-steps = {}: expected 1 ..= {MAX_EVAL_STEPS}", args.max_steps);
+    }
     let name = args.agent.clone().unwrap_or_else(|| {
         args.checkpoint
             .parent()

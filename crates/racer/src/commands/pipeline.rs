@@ -92,6 +92,10 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
     }
     let out = m.out_dir.clone();
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let _lock = crate::run_lock::RunLock::acquire(&out)?;
+    for d in [out.clone(), out.join("eval")] {
+        racer_rl::files::remove_temporaries(&d)?;
+    }
     let mut text = m.text.clone();
     if args.quick {
         text.push_str("\n# Run with --quick (see `racer pipeline --help`).\n");
@@ -146,6 +150,7 @@ pub fn final_evaluation(m: &Manifest, finals: &[(String, PathBuf)]) -> anyhow::R
                 m.final_eval_seed,
                 m.final_eval_max_steps,
             )?);
+            racer_rl::fault::kill_point("final_evaluation");
         }
     }
     Ok(results)

@@ -4,6 +4,7 @@ use anyhow::{bail, Context};
 use racer_sim::config::{EnvConfig, Sensor};
 use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::geometry::Pose;
+use racer_sim::track::MAX_COORDINATE;
 use std::io::{BufRead, Write};
 
 #[derive(clap::Args)]
@@ -58,6 +59,10 @@ fn parse_pose(text: &str) -> anyhow::Result<Pose> {
         if !v[k].is_finite() {
             bail!("{f:?} is not a finite number");
         }
+        // Beyond this no track exists, and distances would overflow to infinity (JSON null).
+        if k < 2 && v[k].abs() > MAX_COORDINATE {
+            bail!("{f:?} is beyond ±{MAX_COORDINATE} m, the largest coordinate a track may have");
+        }
     }
     Ok(Pose::new(v[0], v[1], v[2].to_radians()))
 }
@@ -74,5 +79,8 @@ mod tests {
         assert!(parse_pose("1 2").unwrap_err().to_string().contains("3 numbers"));
         assert!(parse_pose("1 2 x").is_err());
         assert!(parse_pose("1 2 nan").is_err());
+        // Issue 8: 1e300 printed "distance_from_center": null.
+        let e = parse_pose("1e300, 0, 0").unwrap_err().to_string();
+        assert!(e.contains("beyond"), "{e}");
     }
 }

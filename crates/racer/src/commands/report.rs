@@ -659,7 +659,7 @@ mod tests {
             } else {
                 (format!("{:.3}", 1.5 * prog), format!("{:.1}", 3.0 * prog))
             };
-            let eval = if i % 10 == 0 {
+            let eval = if i.is_multiple_of(10) {
                 format!("{:.2},{:.2}", 1.4 * prog, prog)
             } else {
                 ",".into()

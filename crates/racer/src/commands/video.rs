@@ -3,22 +3,23 @@
 //! image(s) the agent saw (enlarged 2×), and the top-down track with the car, its trail,
 //! obstacles and bots.
 
-use super::{load_env_config, parse_race_type};
+use super::parse_race_type;
+use crate::evaluation::{agent_env_config, check_agent_fits};
 use crate::pictures::{camera_rgb, draw_scene, draw_track, register_font, TopDownView};
 use anyhow::{bail, Context};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
-use racer_rl::checkpoint::{read_meta, same_obs_layout};
+use racer_rl::checkpoint::LoadedPolicy;
 use racer_rl::ppo::{act, ActBuffers};
-use racer_rl::{DeviceChoice, LoadMode, Trainer};
+use racer_rl::DeviceChoice;
 use racer_sim::config::{EnvConfig, RaceType};
 use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::episode::EpisodeStatus;
 use racer_sim::geometry::{OrientedRect, Vec2};
 use racer_sim::scene::SceneObject;
-use racer_sim::vector::{ActionSpec, ObsBatch, ObsDtype, ObsSpec};
+use racer_sim::vector::{ObsBatch, ObsDtype};
 use rand::SeedableRng;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// By default a GIF has at most this many frames: longer episodes are drawn every 2nd step
 /// (every 3rd beyond twice this, …) unless `--every` says otherwise.
@@ -42,8 +43,10 @@ pub struct VideoArgs {
     /// time_trial, object_avoidance or head_to_bot.
     #[arg(long, default_value = "time_trial", value_parser = parse_race_type)]
     race_type: RaceType,
-    /// Environment TOML the agent was trained with (sensors, camera size, action space); its
-    /// observation must match the checkpoint's. The flags above win over its keys.
+    /// Experiment or environment TOML the agent was trained with (sensors, camera size, action
+    /// space) [default: the stage's config.toml beside checkpoints/, else the checkpoint's
+    /// model_metadata]. Its observation must match the checkpoint's; the flags above win over
+    /// its keys.
     #[arg(long)]
     config: Option<PathBuf>,
     /// Seed for obstacle and bot placement.
@@ -97,7 +100,10 @@ pub struct VideoSummary {
 
 /// Runs `racer video`.
 pub fn run(args: VideoArgs) -> anyhow::Result<()> {
-    let mut env = load_env_config(args.config.as_deref())?;
+    if args.max_steps == 0 {
+        bail!("--max-steps must be at least 1");
+    }
+    let mut env = agent_env_config(&args.checkpoint, args.config.as_deref())?;
     env.world_name = args.track.clone();
     env.reverse_dir = args.reverse;
     let env = env.with_race_type(args.race_type);
@@ -142,84 +148,16 @@ struct Shot {
     status: EpisodeStatus,
 }
 
-fn describe(spec: &ObsSpec) -> String {
-    spec.parts
-        .iter()
-        .map(|p| format!("{} {:?} {:?}", p.name, p.dtype, p.shape))
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
-/// Checks that the env gives the observation and actions the checkpoint's network takes.
-fn check_fit(
-    ckpt: &Path,
-    want: &ObsSpec,
-    got: &ObsSpec,
-    want_a: &ActionSpec,
-    got_a: &ActionSpec,
-) -> anyhow::Result<()> {
-    if !same_obs_layout(want, got) {
-        let mut first = String::new();
-        for p in &want.parts {
-            match got.part(&p.name) {
-                None => {
-                    first = format!("the checkpoint's '{}' is not in the env", p.name);
-                    break;
-                }
-                Some(q) if q.shape != p.shape || q.dtype != p.dtype => {
-                    first = format!(
-                        "'{}' is {:?} {:?} in the checkpoint but {:?} {:?} in the env",
-                        p.name, p.dtype, p.shape, q.dtype, q.shape
-                    );
-                    break;
-                }
-                _ => {}
-            }
-        }
-        if first.is_empty() {
-            first = "the parts differ in number or order".into();
-        }
-        bail!(
-            "the environment does not match checkpoint {}: {first} (checkpoint: [{}]; env: [{}]). \
-             Pass the environment TOML the agent was trained with (--config): sensors and [camera] size \
-             decide the observation",
-            ckpt.display(),
-            describe(want),
-            describe(got)
-        );
-    }
-    if want_a != got_a {
-        bail!(
-            "the environment's action space does not match checkpoint {}: {want_a:?} in the checkpoint, \
-             {got_a:?} in the env (pass the --config with the agent's action_space)",
-            ckpt.display()
-        );
-    }
-    Ok(())
-}
-
 /// Films one deterministic (argmax / mean action) evaluation episode and writes the GIF.
 pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
     let ckpt = &opts.checkpoint;
-    let meta = read_meta(ckpt).with_context(|| format!("reading checkpoint {}", ckpt.display()))?;
     let cfg = opts.env.clone().for_evaluation();
     let shared = EnvShared::new(&cfg).with_context(|| format!("building the environment for {}", cfg.world_name))?;
     let spec = shared.obs_spec().clone();
-    check_fit(
-        ckpt,
-        &meta.observation_spec,
-        &spec,
-        &meta.action_spec,
-        &shared.action_space().spec(),
-    )?;
-    let mut tc = meta.config.clone();
-    tc.device = DeviceChoice::Cpu;
-    let mut trainer = Trainer::new(tc, &meta.observation_spec, &meta.action_spec)
-        .with_context(|| format!("building the network of {}", ckpt.display()))?;
-    trainer
-        .load(ckpt, LoadMode::WeightsOnly)
-        .with_context(|| format!("loading {}", ckpt.display()))?;
-    let policy = trainer.policy();
+    let loaded = LoadedPolicy::load(ckpt, DeviceChoice::Cpu)
+        .with_context(|| format!("loading checkpoint {}", ckpt.display()))?;
+    check_agent_fits(ckpt, &loaded, &shared)?;
+    let policy = &loaded.policy;
     let kind = policy.action_kind();
 
     let camera_part = spec.parts.iter().find(|p| p.dtype == ObsDtype::U8).cloned();
@@ -250,12 +188,10 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
     record(&env, &obs, &mut trail, &mut shots);
     let mut steps = 0;
     while steps < opts.max_steps {
-        act(policy, &obs, trainer.device(), true, &mut rng, &mut buf);
-        let cmd = match kind {
-            racer_rl::policy::ActionKind::Discrete(_) => env.decode_discrete(buf.discrete[0]),
-            racer_rl::policy::ActionKind::Continuous(_) => env.decode_continuous(&buf.continuous[..2]),
-        }
-        .with_context(|| format!("decoding the action of {}", ckpt.display()))?;
+        act(policy, &obs, loaded.device, true, &mut rng, &mut buf);
+        let cmd = env
+            .decode(&buf.actions(kind), 0)
+            .with_context(|| format!("decoding the action of {}", ckpt.display()))?;
         let out = env.step(cmd, &mut obs.f32_data, &mut obs.u8_data);
         steps += 1;
         record(&env, &obs, &mut trail, &mut shots);
@@ -410,7 +346,8 @@ pub fn quantize(r: u8, g: u8, b: u8) -> u8 {
 mod tests {
     use super::*;
     use racer_rl::policy::PolicyConfig;
-    use racer_rl::{PpoConfig, TrainerConfig};
+    use racer_rl::{PpoConfig, Trainer, TrainerConfig};
+    use std::path::Path;
 
     fn tmp(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("racer-video-{name}-{}", std::process::id()));
@@ -537,7 +474,7 @@ mod tests {
         let s = write_video(&o).unwrap();
         // States 0..=steps, every 4th plus the last.
         let states = s.steps as usize + 1;
-        let expected = states.div_ceil(4) + usize::from((states - 1) % 4 != 0);
+        let expected = states.div_ceil(4) + usize::from(!(states - 1).is_multiple_of(4));
         assert_eq!(s.frames, expected);
         assert_eq!(decode(&out).2, expected);
         let _ = std::fs::remove_dir_all(dir);
@@ -571,7 +508,7 @@ mod tests {
         let (_, ckpt) = tiny_checkpoint(&dir);
         let e = write_video(&options(EnvConfig::default(), ckpt.clone(), dir.join("x.gif"))).unwrap_err();
         let msg = format!("{e:#}");
-        assert!(msg.contains("does not match checkpoint"), "{msg}");
+        assert!(msg.contains("cannot drive this environment"), "{msg}");
         assert!(
             msg.contains("STEREO_CAMERAS") && msg.contains("40, 60") && msg.contains("120, 160"),
             "{msg}"
