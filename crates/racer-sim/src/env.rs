@@ -33,8 +33,16 @@ use std::sync::Arc;
 pub enum EnvBuildError {
     #[error(transparent)]
     Config(#[from] ConfigError),
+    /// Not a `#[source]`: the message already carries the track error, and anyhow's `{:#}`
+    /// would print it twice.
     #[error("world_name: {0}")]
-    Track(#[from] TrackError),
+    Track(TrackError),
+}
+
+impl From<TrackError> for EnvBuildError {
+    fn from(e: TrackError) -> Self {
+        EnvBuildError::Track(e)
+    }
 }
 
 /// `CLOSEST_OBJ_GAP`: an object this close (along the centreline) to the start moves the
