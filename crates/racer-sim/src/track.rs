@@ -30,8 +30,24 @@ pub enum TrackError {
         #[source]
         source: std::io::Error,
     },
-    #[error("unknown track {name:?}; built-in tracks are: {known}")]
-    UnknownBuiltin { name: String, known: String },
+    #[error("unknown track {name:?}{suggestion}; `racer tracks` lists the {count} built-in tracks, or give a .npy/.csv waypoint file")]
+    UnknownBuiltin {
+        name: String,
+        /// ", did you mean …?" with the closest names, or empty.
+        suggestion: String,
+        count: usize,
+    },
+    /// A built-in track with two ends (`Straight_track`): no lap, so no race.
+    #[error(
+        "track {name:?} is an open drag strip ({waypoints} waypoints, {length:.2} m from end to end), not a \
+         closed loop: lap races (time_trial, object_avoidance, head_to_bot) are not supported on it; pick a \
+         loop track (`racer tracks` lists them)"
+    )]
+    OpenTrack {
+        name: String,
+        waypoints: usize,
+        length: f64,
+    },
 }
 
 /// Largest absolute coordinate a track file may hold, metres. The 127 simapp tracks lie
@@ -63,39 +79,104 @@ fn invalid(file: &str, problem: impl Into<String>) -> TrackError {
     }
 }
 
-/// The track files shipped inside the binary (copied from the simapp's `bundle/routes`,
-/// provenance in `crates/racer-sim/tracks/SOURCES.md`).
-const BUILTIN: &[(&str, &[u8])] = &[
-    ("reInvent2019_wide", include_bytes!("../tracks/reInvent2019_wide.npy")),
-    ("reInvent2019_track", include_bytes!("../tracks/reInvent2019_track.npy")),
-    ("Vegas_track", include_bytes!("../tracks/Vegas_track.npy")),
-    (
-        "reInvent2019_wide_mirrored",
-        include_bytes!("../tracks/reInvent2019_wide_mirrored.npy"),
-    ),
-    (
-        "reInvent2019_wide_ccw",
-        include_bytes!("../tracks/reInvent2019_wide_ccw.npy"),
-    ),
-    (
-        "reInvent2019_wide_cw",
-        include_bytes!("../tracks/reInvent2019_wide_cw.npy"),
-    ),
-    (
-        "reInvent2019_track_ccw",
-        include_bytes!("../tracks/reInvent2019_track_ccw.npy"),
-    ),
-    (
-        "reInvent2019_track_cw",
-        include_bytes!("../tracks/reInvent2019_track_cw.npy"),
-    ),
-    ("reinvent_base", include_bytes!("../tracks/reinvent_base.npy")),
-    ("Oval_track", include_bytes!("../tracks/Oval_track.npy")),
-];
+/// The track files shipped inside the binary: every `.npy` of the simapp's `bundle/routes`
+/// (127 files, in `crates/racer-sim/tracks/` and `tracks/simapp/`; provenance and license in
+/// `tracks/SOURCES.md`). `build.rs` generates the table from the directory listing, the three
+/// project tracks first and the others sorted case-insensitively.
+const BUILTIN: &[(&str, &[u8])] = include!(concat!(env!("OUT_DIR"), "/builtin_tracks.rs"));
 
-/// Names of the built-in tracks, in a stable order (the three project tracks first).
+/// Names of the built-in tracks, in a stable order: the three project tracks
+/// (reInvent2019_wide, reInvent2019_track, Vegas_track) first, then the rest sorted
+/// case-insensitively. Includes `Straight_track`, which is open (see [`builtin_track_is_open`]).
 pub fn builtin_track_names() -> Vec<&'static str> {
     BUILTIN.iter().map(|(n, _)| *n).collect()
+}
+
+/// The rows `[cx, cy, ix, iy, ox, oy]` of a built-in track's file, unvalidated: what listing
+/// and drawing need, open tracks included.
+pub fn builtin_track_rows(name: &str) -> Result<Vec<[f64; 6]>, TrackError> {
+    rows_from_npy(name, builtin_bytes(name)?)
+}
+
+/// Whether a built-in track is open: its last row does not return to the first, so it has
+/// two ends and no lap (of the simapp's files only `Straight_track`, a drag strip).
+/// [`Track::builtin`] refuses such a track with [`TrackError::OpenTrack`]. False for an
+/// unknown name.
+pub fn builtin_track_is_open(name: &str) -> bool {
+    builtin_track_rows(name).is_ok_and(|rows| closure_gap(&rows) > CLOSURE_TOLERANCE)
+}
+
+fn builtin_bytes(name: &str) -> Result<&'static [u8], TrackError> {
+    BUILTIN
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, b)| *b)
+        .ok_or_else(|| TrackError::UnknownBuiltin {
+            name: name.to_string(),
+            suggestion: suggest(name),
+            count: BUILTIN.len(),
+        })
+}
+
+/// ", did you mean `a`, `b`?" for the built-in names closest to a mistyped `name`: those that
+/// contain it or that it contains (case-insensitively), else those within a small edit
+/// distance; empty when nothing is close.
+fn suggest(name: &str) -> String {
+    let want = name.to_lowercase();
+    let names = builtin_track_names();
+    let mut close: Vec<&str> = names
+        .iter()
+        .copied()
+        .filter(|n| {
+            let n = n.to_lowercase();
+            !want.is_empty() && (n.contains(&want) || want.contains(&n))
+        })
+        .collect();
+    if close.is_empty() {
+        let mut scored: Vec<(usize, &str)> = names
+            .iter()
+            .map(|n| (edit_distance(&want, &n.to_lowercase()), *n))
+            .filter(|(d, _)| *d <= 3.max(want.len() / 4))
+            .collect();
+        scored.sort();
+        close = scored.into_iter().map(|(_, n)| n).collect();
+    }
+    close.truncate(5);
+    if close.is_empty() {
+        return String::new();
+    }
+    let list: Vec<String> = close.iter().map(|n| format!("`{n}`")).collect();
+    format!(", did you mean {}?", list.join(", "))
+}
+
+/// Levenshtein distance over chars.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let cur = row[j + 1];
+            row[j + 1] = (prev + usize::from(ca != cb)).min(row[j] + 1).min(cur + 1);
+            prev = cur;
+        }
+    }
+    row[b.len()]
+}
+
+/// How far a closed track's last row may be from its first, metres.
+const CLOSURE_TOLERANCE: f64 = 1e-3;
+
+/// The largest distance between the first and the last row's centre, inner and outer points
+/// (0 for an empty file).
+fn closure_gap(rows: &[[f64; 6]]) -> f64 {
+    let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
+        return 0.0;
+    };
+    (0..3)
+        .map(|k| Vec2::new(first[2 * k], first[2 * k + 1]).dist(Vec2::new(last[2 * k], last[2 * k + 1])))
+        .fold(0.0, f64::max)
 }
 
 /// A closed polyline with arc-length bookkeeping: the shapely `LinearRing` of the simapp.
@@ -643,15 +724,22 @@ impl Default for LoadOptions {
 
 impl Track {
     /// A built-in track by its `WORLD_NAME`.
+    /// An open one (`Straight_track`) is refused with [`TrackError::OpenTrack`]: every race
+    /// type is a lap race.
     pub fn builtin(name: &str, opts: LoadOptions) -> Result<Track, TrackError> {
-        let (_, bytes) = BUILTIN
-            .iter()
-            .find(|(n, _)| *n == name)
-            .ok_or_else(|| TrackError::UnknownBuiltin {
+        let rows = rows_from_npy(name, builtin_bytes(name)?)?;
+        if rows.len() >= 2 && closure_gap(&rows) > CLOSURE_TOLERANCE {
+            let length = rows
+                .windows(2)
+                .map(|w| Vec2::new(w[0][0], w[0][1]).dist(Vec2::new(w[1][0], w[1][1])))
+                .sum();
+            return Err(TrackError::OpenTrack {
                 name: name.to_string(),
-                known: builtin_track_names().join(", "),
-            })?;
-        Track::from_npy_bytes(name, bytes, opts)
+                waypoints: rows.len(),
+                length,
+            });
+        }
+        Track::from_rows(name, name, rows, opts)
     }
 
     /// A built-in track name, or else a path to a `.npy` / `.csv` file.
@@ -755,12 +843,8 @@ impl Track {
                 ),
             ));
         }
-        let first = rows[0];
-        let last = rows[rows.len() - 1];
-        let gap = (0..3)
-            .map(|k| Vec2::new(first[2 * k], first[2 * k + 1]).dist(Vec2::new(last[2 * k], last[2 * k + 1])))
-            .fold(0.0, f64::max);
-        if gap > 1e-3 {
+        let gap = closure_gap(&rows);
+        if gap > CLOSURE_TOLERANCE {
             return Err(invalid(
                 file,
                 format!("not a closed loop: the last row differs from the first by {gap:.4} m (it must repeat row 0)"),
@@ -1448,6 +1532,25 @@ mod tests {
         assert!(!t.on_road(Vec2::new(1.0, 0.6)));
         assert!(!t.on_road(Vec2::new(1.0, -0.6)));
         assert!(t.on_road(Vec2::new(1.0, -0.4)));
+    }
+
+    #[test]
+    fn unknown_names_get_a_short_message_with_suggestions() {
+        let msg = |n: &str| Track::builtin(n, LoadOptions::default()).unwrap_err().to_string();
+        let m = msg("Vegas_trak");
+        assert!(
+            m.contains("did you mean `Vegas_track`?") && m.contains("racer tracks"),
+            "{m}"
+        );
+        let m = msg("2022_reinvent_champ");
+        assert!(
+            m.contains("`2022_reinvent_champ_ccw`") && m.contains("`2022_reinvent_champ_cw`"),
+            "{m}"
+        );
+        let m = msg("xyzzy");
+        assert!(!m.contains("did you mean") && m.len() < 200, "{m}");
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(edit_distance("", "abc"), 3);
     }
 
     #[test]

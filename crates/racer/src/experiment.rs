@@ -235,7 +235,8 @@ impl Experiment {
             let key = e.path().to_string();
             let key = if key == "." { String::new() } else { key };
             let at = origin.at(&key);
-            let inner = e.into_inner();
+            // The message alone: toml appends "in `table`", which the key already says.
+            let inner = e.into_inner().message().trim().to_string();
             if key.is_empty() {
                 anyhow!("{at}: {}: {inner}", origin.what)
             } else {

@@ -50,6 +50,10 @@ enum Command {
     /// Film one deterministic evaluation episode of a checkpoint as an animated GIF: top-down
     /// track with the car, its trail, obstacles and bots, and the camera images it saw.
     Video(commands::video::VideoArgs),
+    /// List the built-in tracks (all 127 of the DeepRacer simapp): length, road width,
+    /// waypoints, direction; `--json` for machine-readable output, `--sheet OUT.png` draws
+    /// them all as a grid of top-down thumbnails.
+    Tracks(commands::tracks::TracksArgs),
 }
 
 fn main() -> ExitCode {
@@ -64,6 +68,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => commands::eval::run(a),
         Command::Report(a) => commands::report::run(a),
         Command::Video(a) => commands::video::run(a),
+        Command::Tracks(a) => commands::tracks::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,6 +6,7 @@ pub mod eval;
 pub mod pipeline;
 pub mod probe;
 pub mod report;
+pub mod tracks;
 pub mod train;
 pub mod video;
 
