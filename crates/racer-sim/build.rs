@@ -1,6 +1,6 @@
 //! Generates the table of built-in tracks from the `.npy` files in `tracks/` and
 //! `tracks/simapp/` (provenance in `tracks/SOURCES.md`): `$OUT_DIR/builtin_tracks.rs` holds
-//! `&[(name, include_bytes!(path)), ...]`, which `src/track.rs` includes as `BUILTIN`.
+//! `&[(name, include_bytes!(path)), ...]`, which `src/track/mod.rs` includes as `BUILTIN`.
 //!
 //! Order: the three project tracks first, then every other name sorted case-insensitively
 //! (ties by bytes), so `builtin_track_names()` is stable whatever the file system lists.
