@@ -66,12 +66,15 @@ pub fn write_camera_png(path: &Path, cfg: &CameraConfig, image: &[u8], scale: us
     write_rgb_png(path, w, h, &buf)
 }
 
-/// Writes an RGB8 buffer as PNG.
+/// Writes an RGB8 buffer as PNG, compressed as far as the encoder goes (the pictures are
+/// mostly flat colour, so this roughly halves them for little time).
 pub fn write_rgb_png(path: &Path, w: usize, h: usize, rgb: &[u8]) -> anyhow::Result<()> {
     let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Best);
+    enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
     let mut writer = enc
         .write_header()
         .with_context(|| format!("writing {}", path.display()))?;

@@ -32,6 +32,16 @@ fn text(o: &Output) -> String {
     )
 }
 
+/// `racer train EXP --out OUT [--resume]`, waited for.
+fn train(exp: &Path, out: &Path, resume: bool) -> Output {
+    let mut c = racer();
+    c.arg("train").arg(exp).arg("--out").arg(out);
+    if resume {
+        c.arg("--resume");
+    }
+    c.output().unwrap()
+}
+
 /// A tiny LiDAR-only experiment: 2 envs, 64-step rollouts, one epoch of 2 minibatches, so
 /// minibatch step k belongs to iteration ⌈k/2⌉.
 fn experiment(dir: &Path, iterations: u64, extra: &str) -> PathBuf {
@@ -115,16 +125,7 @@ fn a_nan_gradient_stops_the_run_and_keeps_the_last_good_checkpoint() {
     assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
 
     // Resuming without the fault finishes the run from the last good checkpoint.
-    let out = racer()
-        .args([
-            "train",
-            exp.to_str().unwrap(),
-            "--out",
-            out_dir.to_str().unwrap(),
-            "--resume",
-        ])
-        .output()
-        .unwrap();
+    let out = train(&exp, &out_dir, true);
     assert!(out.status.success(), "{}", text(&out));
     assert!(text(&out).contains("resuming from") && out_dir.join("DONE").is_file());
     let _ = std::fs::remove_dir_all(dir);
@@ -318,20 +319,11 @@ fn a_second_run_on_a_busy_directory_is_refused_and_a_stale_lock_is_taken_over() 
     let dir = tmp("lock");
     let exp = experiment(&dir, 400, "");
     let out_dir = dir.join("run");
-    let mut train = racer();
-    train.args(["train", exp.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
-    let mut first = spawn_holding_lock(train, &out_dir);
+    let mut first_cmd = racer();
+    first_cmd.arg("train").arg(&exp).arg("--out").arg(&out_dir);
+    let mut first = spawn_holding_lock(first_cmd, &out_dir);
     let lock = out_dir.join(".racer.lock");
-    let out = racer()
-        .args([
-            "train",
-            exp.to_str().unwrap(),
-            "--out",
-            out_dir.to_str().unwrap(),
-            "--resume",
-        ])
-        .output()
-        .unwrap();
+    let out = train(&exp, &out_dir, true);
     let msg = text(&out);
     assert_eq!(out.status.code(), Some(2), "{msg}");
     assert!(
@@ -343,16 +335,7 @@ fn a_second_run_on_a_busy_directory_is_refused_and_a_stale_lock_is_taken_over() 
     first.wait().unwrap();
     assert!(lock.is_file());
     let exp_short = experiment(&dir, 2, "");
-    let out = racer()
-        .args([
-            "train",
-            exp_short.to_str().unwrap(),
-            "--out",
-            out_dir.to_str().unwrap(),
-            "--resume",
-        ])
-        .output()
-        .unwrap();
+    let out = train(&exp_short, &out_dir, true);
     assert!(out.status.success(), "a stale lock must be taken over: {}", text(&out));
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -223,27 +223,8 @@ fn write_sheet(
         root.present()
             .map_err(|e| anyhow::anyhow!("drawing the track sheet: {e}"))?;
     }
-    write_png_small(path, w, h, &rgb)?;
+    crate::pictures::write_rgb_png(path, w as usize, h as usize, &rgb)?;
     Ok((w, h))
-}
-
-/// Writes RGB8 as a PNG compressed as far as the encoder goes (the sheet is large and mostly
-/// flat colour).
-fn write_png_small(path: &Path, w: u32, h: u32, rgb: &[u8]) -> anyhow::Result<()> {
-    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.set_compression(png::Compression::Best);
-    enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
-    let mut writer = enc
-        .write_header()
-        .with_context(|| format!("writing {}", path.display()))?;
-    writer
-        .write_image_data(rgb)
-        .with_context(|| format!("writing {}", path.display()))?;
-    writer.finish().with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
 }
 
 /// The name (shrunk to fit) and a second line: length · median width · direction.
