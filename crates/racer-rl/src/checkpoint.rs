@@ -231,10 +231,11 @@ pub struct LoadedPolicy {
 }
 
 impl LoadedPolicy {
-    /// Builds the checkpoint's network on `device` and loads its weights (checksum verified).
-    pub fn load(json: &Path, device: crate::DeviceChoice) -> Result<LoadedPolicy, RlError> {
+    /// Builds the checkpoint's network on `device` (`None`: the device it was trained with)
+    /// and loads its weights (checksum verified).
+    pub fn load(json: &Path, device: Option<crate::DeviceChoice>) -> Result<LoadedPolicy, RlError> {
         let meta = read_meta(json)?;
-        let device = device.resolve()?;
+        let device = device.unwrap_or(meta.config.device).resolve()?;
         let vs = nn::VarStore::new(device);
         let policy = Policy::new(
             &vs.root(),

@@ -15,7 +15,7 @@
 //! end-to-end tests run the ordinary release binary; what is needed here is two actions.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Mutex, OnceLock};
+use std::sync::OnceLock;
 
 struct Plan {
     /// (point, hit number that fires, hits so far)
@@ -41,14 +41,12 @@ fn plan() -> &'static Plan {
 }
 
 static ENABLED: AtomicBool = AtomicBool::new(true);
-static LOCK: Mutex<()> = Mutex::new(());
 
 /// Counts a visit to `point`; true on the visit that `RACER_FAULT` names.
 pub fn hit(point: &str) -> bool {
     if !ENABLED.load(Ordering::Relaxed) {
         return false;
     }
-    let _g = LOCK.lock();
     plan()
         .points
         .iter()

@@ -87,10 +87,10 @@ impl MetricsLogger {
             .collect();
         let jp = self.dir.join("progress.jsonl");
         writeln!(self.jsonl, "{}", serde_json::Value::Object(obj)).map_err(|e| RlError::io(&jp, e))?;
-        if self.tb.is_none() {
-            self.tb = Some(EventWriter::create(&self.dir)?);
-        }
-        let tb = self.tb.as_mut().expect("created above");
+        let tb = match &mut self.tb {
+            Some(tb) => tb,
+            None => self.tb.insert(EventWriter::create(&self.dir)?),
+        };
         tb.add_scalars(step as i64, scalars)?;
         tb.flush()
     }

@@ -164,10 +164,10 @@ impl PpoConfig {
         if !within(self.max_grad_norm, 0.0, 1e6) {
             return bad("max_grad_norm", self.max_grad_norm, "0 < max_grad_norm ≤ 1e6 (0.5)");
         }
-        if !(self.ent_coef.is_finite() && (0.0..=100.0).contains(&self.ent_coef)) {
+        if !(0.0..=100.0).contains(&self.ent_coef) {
             return bad("ent_coef", self.ent_coef, "0 ≤ ent_coef ≤ 100 (the paper uses 0.01)");
         }
-        if !(self.vf_coef.is_finite() && (0.0..=100.0).contains(&self.vf_coef)) {
+        if !(0.0..=100.0).contains(&self.vf_coef) {
             return bad("vf_coef", self.vf_coef, "0 ≤ vf_coef ≤ 100 (the paper uses 0.5)");
         }
         if let Some(kl) = self.target_kl {

@@ -114,9 +114,10 @@ pub fn run(
         });
     }
     match last_checkpoint {
-        // Resumed at `iterations` (killed between the last checkpoint and the caller's end).
-        Some(ck) if trainer.iteration() >= opts.iterations => Ok(ck.clone()),
-        _ => {
+        // The loop's last iteration saved one, or the run was resumed already at `iterations`
+        // (killed between its last checkpoint and the caller's end).
+        Some(ck) => Ok(ck.clone()),
+        None => {
             let stem = format!("iter_{:06}", trainer.iteration());
             let ck = trainer.save_checkpoint(&opts.checkpoint_dir, &stem, opts.model_metadata.clone())?;
             *last_checkpoint = Some(ck.clone());

@@ -321,16 +321,6 @@ impl RacerEnv {
         self.shared.action_space.decode_row(actions, row)
     }
 
-    /// Decodes a discrete action index.
-    pub fn decode_discrete(&self, index: i64) -> Result<Command, ActionError> {
-        self.shared.action_space.decode_discrete(index)
-    }
-
-    /// Decodes a continuous action `[steering, speed]` in [−1, 1]².
-    pub fn decode_continuous(&self, values: &[f32]) -> Result<Command, ActionError> {
-        self.shared.action_space.decode_continuous(values)
-    }
-
     /// One RUN step with an already-decoded command. Writes the observation. Does not reset
     /// when the episode ends: the caller does (and takes the final observation first).
     pub fn step(&mut self, command: Command, obs_f32: &mut [f32], obs_u8: &mut [u8]) -> StepOutcome {

@@ -12,6 +12,7 @@ use proptest::test_runner::TestCaseError;
 use racer_sim::config::{EnvConfig, RaceType};
 use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::track::{LoadOptions, Track, MAX_COORDINATE};
+use racer_sim::vector::Actions;
 use std::time::{Duration, Instant};
 
 /// Inputs generated per fuzz target (there are six targets). `RACER_FUZZ_CASES=<n>` runs
@@ -713,9 +714,13 @@ fn parse_config(text: String, drive: bool) -> Result<(), TestCaseError> {
         let mut env = RacerEnv::new(shared.clone(), 1, 0, 1);
         env.reset(&mut f, &mut u);
         for k in 0..12 {
+            let steer = [(k as f32 * 0.37).sin(), 1.0];
+            let index = [(k % 3) as i64];
             let cmd = match shared.action_space().type_name() {
-                "continuous" => env.decode_continuous(&[(k as f32 * 0.37).sin(), 1.0]),
-                _ => env.decode_discrete((k % 3) as i64).or_else(|_| env.decode_discrete(0)),
+                "continuous" => env.decode(&Actions::Continuous(&steer), 0),
+                _ => env
+                    .decode(&Actions::Discrete(&index), 0)
+                    .or_else(|_| env.decode(&Actions::Discrete(&[0]), 0)),
             }
             .map_err(|e| e.to_string())?;
             let out = env.step(cmd, &mut f, &mut u);

@@ -62,8 +62,7 @@ impl Agent {
     /// Loads a checkpoint and the env settings it was trained with
     /// ([`agent_env_config`]).
     pub fn load(name: &str, checkpoint: &Path, config: Option<&Path>) -> anyhow::Result<Agent> {
-        let meta = racer_rl::checkpoint::read_meta(checkpoint)?;
-        let policy = LoadedPolicy::load(checkpoint, meta.config.device)
+        let policy = LoadedPolicy::load(checkpoint, None)
             .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
         let env = agent_env_config(checkpoint, config)?;
         Ok(Agent {

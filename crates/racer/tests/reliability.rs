@@ -177,6 +177,23 @@ fn checkpoint_for(dir: &Path, env_toml: &str) -> PathBuf {
         .unwrap()
 }
 
+/// `racer eval` (one episode) or `racer video` of `ck` on reInvent2019_wide, for at most
+/// `max_steps` steps, with `--config` if given; outputs go under `dir`.
+fn eval_or_video(cmd: &str, ck: &Path, config: Option<&Path>, max_steps: u32, dir: &Path) -> Output {
+    let mut c = racer();
+    c.arg(cmd).arg(ck).args(["--track", "reInvent2019_wide", "--max-steps"]);
+    c.arg(max_steps.to_string());
+    if let Some(cfg) = config {
+        c.arg("--config").arg(cfg);
+    }
+    if cmd == "eval" {
+        c.args(["--episodes", "1", "--out"]).arg(dir.join("e"));
+    } else {
+        c.arg("--out").arg(dir.join("v.gif"));
+    }
+    c.output().unwrap()
+}
+
 #[test]
 fn eval_and_video_refuse_an_env_the_checkpoint_does_not_fit() {
     let dir = tmp("layout");
@@ -198,15 +215,7 @@ fn eval_and_video_refuse_an_env_the_checkpoint_does_not_fit() {
         (&stereo_ck, &lidar_cfg, "STEREO_CAMERAS"),
     ] {
         for cmd in ["eval", "video"] {
-            let mut c = racer();
-            c.args([cmd, ck.to_str().unwrap(), "--track", "reInvent2019_wide"])
-                .args(["--config", cfg.to_str().unwrap(), "--max-steps", "5"]);
-            if cmd == "eval" {
-                c.args(["--episodes", "1", "--out", dir.join("e").to_str().unwrap()]);
-            } else {
-                c.args(["--out", dir.join("v.gif").to_str().unwrap()]);
-            }
-            let out = c.output().unwrap();
+            let out = eval_or_video(cmd, ck, Some(cfg), 5, &dir);
             let msg = text(&out);
             assert_eq!(out.status.code(), Some(2), "racer {cmd}: {msg}");
             assert!(
@@ -224,15 +233,7 @@ fn eval_and_video_refuse_an_env_the_checkpoint_does_not_fit() {
         ),
     );
     for cmd in ["eval", "video"] {
-        let mut c = racer();
-        c.args([cmd, stereo_ck.to_str().unwrap(), "--track", "reInvent2019_wide"])
-            .args(["--config", exp_cfg.to_str().unwrap(), "--max-steps", "3"]);
-        if cmd == "eval" {
-            c.args(["--episodes", "1", "--out", dir.join("e").to_str().unwrap()]);
-        } else {
-            c.args(["--out", dir.join("v.gif").to_str().unwrap()]);
-        }
-        let out = c.output().unwrap();
+        let out = eval_or_video(cmd, &stereo_ck, Some(&exp_cfg), 3, &dir);
         assert!(
             out.status.success(),
             "racer {cmd} with an experiment config: {}",
@@ -242,21 +243,7 @@ fn eval_and_video_refuse_an_env_the_checkpoint_does_not_fit() {
     // Without --config, both read the stage's own config.toml beside checkpoints/.
     std::fs::copy(&exp_cfg, dir.join("stereo").join("config.toml")).unwrap();
     for cmd in ["eval", "video"] {
-        let mut c = racer();
-        c.args([
-            cmd,
-            stereo_ck.to_str().unwrap(),
-            "--track",
-            "reInvent2019_wide",
-            "--max-steps",
-            "3",
-        ]);
-        if cmd == "eval" {
-            c.args(["--episodes", "1", "--out", dir.join("e").to_str().unwrap()]);
-        } else {
-            c.args(["--out", dir.join("v.gif").to_str().unwrap()]);
-        }
-        let out = c.output().unwrap();
+        let out = eval_or_video(cmd, &stereo_ck, None, 3, &dir);
         assert!(
             out.status.success(),
             "racer {cmd} with the stage's config.toml: {}",

@@ -154,7 +154,7 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
     let cfg = opts.env.clone().for_evaluation();
     let shared = EnvShared::new(&cfg).with_context(|| format!("building the environment for {}", cfg.world_name))?;
     let spec = shared.obs_spec().clone();
-    let loaded = LoadedPolicy::load(ckpt, DeviceChoice::Cpu)
+    let loaded = LoadedPolicy::load(ckpt, Some(DeviceChoice::Cpu))
         .with_context(|| format!("loading checkpoint {}", ckpt.display()))?;
     check_agent_fits(ckpt, &loaded, &shared)?;
     let policy = &loaded.policy;
