@@ -8,3 +8,7 @@ bash scripts/setup-libtorch.sh
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --release -- -D warnings
 cargo test --workspace --release
+# The Python package: a venv in .deps/venv with the racer wheel built from this tree, then
+# its tests (they use the racer program that `cargo test` built).
+bash scripts/setup-python.sh
+.deps/venv/bin/pytest -q python/tests

@@ -1,23 +1,11 @@
-//! Sets an rpath to libtorch (installed by scripts/setup-libtorch.sh into .deps/) so the
-//! `racer` binary runs without LD_LIBRARY_PATH.
+//! Sets rpaths to libtorch (installed by scripts/setup-libtorch.sh into .deps/) and to
+//! libpython (Python reward functions run in an embedded interpreter) so the `racer` binary
+//! runs without LD_LIBRARY_PATH.
+include!("../build-support/libtorch_rpath.rs");
+
 fn main() {
-    println!("cargo:rerun-if-env-changed=LIBTORCH");
-    let Some(lt) = std::env::var_os("LIBTORCH") else {
-        return;
-    };
-    let lt = std::path::PathBuf::from(lt);
-    let lt = lt.canonicalize().unwrap_or(lt);
-    let mut dirs = vec![lt.join("lib")];
-    if let Some(Ok(rd)) = lt.parent().map(|r| std::fs::read_dir(r.join("nvidia"))) {
-        let mut v: Vec<_> = rd
-            .flatten()
-            .map(|e| e.path().join("lib"))
-            .filter(|p| p.is_dir())
-            .collect();
-        v.sort();
-        dirs.extend(v);
-    }
-    for d in dirs {
-        println!("cargo:rustc-link-arg=-Wl,-rpath,{}", d.display());
-    }
+    println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-changed=../build-support/libtorch_rpath.rs");
+    pyo3_build_config::add_libpython_rpath_link_args();
+    print_libtorch_rpaths();
 }

@@ -589,6 +589,12 @@ impl Trainer {
         &self.action_spec
     }
 
+    /// Replaces the PPO hyperparameters from the next iteration on (population based
+    /// training's explore step). The caller validates them.
+    pub fn set_ppo_config(&mut self, ppo: PpoConfig) {
+        self.config.ppo = ppo;
+    }
+
     /// Forgets the env's current observation, so the next iteration resets the env.
     pub fn reset_rollout_state(&mut self) {
         self.next_obs = None;

@@ -38,7 +38,7 @@ use crate::camera::{CameraConfig, CameraKind};
 use crate::car::CarParams;
 use crate::lidar::{LidarLayout, LidarParams};
 use crate::objects::{BotParams, Lane, ObstacleParams};
-use crate::reward::REWARD_FUNCTIONS;
+use crate::reward::{is_reward_file, REWARD_FUNCTIONS};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -264,8 +264,14 @@ pub struct EnvConfig {
     pub step_seconds: f64,
     /// Drop duplicate centre points as simapp ≥ v6.0.5 does.
     pub sanitize_waypoints: bool,
-    /// One of [`REWARD_FUNCTIONS`].
+    /// One of [`REWARD_FUNCTIONS`], or a Python file defining the AWS
+    /// `reward_function(params)` (a path ending in `.py`; relative paths in a TOML file are
+    /// resolved against that file's folder).
     pub reward_function: String,
+    /// Seconds one call of a Python reward function may take before the run stops with an
+    /// error (a console reward function takes microseconds; 1 s per step would make a
+    /// training run take days). Built-in rewards ignore it.
+    pub reward_time_limit: f64,
     #[serde(alias = "SENSOR")]
     pub sensor: Vec<Sensor>,
     pub action_space: ActionSpace,
@@ -304,6 +310,7 @@ impl Default for EnvConfig {
             step_seconds: 1.0 / 15.0,
             sanitize_waypoints: true,
             reward_function: "time_trial".into(),
+            reward_time_limit: 0.5,
             sensor: vec![Sensor::StereoCameras, Sensor::Lidar],
             action_space: ActionSpace::default(),
             car: CarConfig::default(),
@@ -363,7 +370,19 @@ impl EnvConfig {
             )));
         }
         let text = String::from_utf8(bytes).map_err(|_| parse("not UTF-8 text"))?;
-        Self::from_toml_str(&text, &file)
+        let mut cfg = Self::from_toml_str(&text, &file)?;
+        cfg.resolve_reward_path(path.parent().unwrap_or(Path::new("")));
+        Ok(cfg)
+    }
+
+    /// Makes a relative reward-file path absolute against `dir` (the folder of the file
+    /// that named it), so the config means the same file from any working directory.
+    pub fn resolve_reward_path(&mut self, dir: &Path) {
+        if is_reward_file(&self.reward_function) && Path::new(&self.reward_function).is_relative() {
+            let joined = dir.join(&self.reward_function);
+            let abs = std::path::absolute(&joined).unwrap_or(joined);
+            self.reward_function = abs.display().to_string();
+        }
     }
 
     /// Parses TOML text; `file` names the source in errors.
@@ -487,6 +506,12 @@ impl EnvConfig {
         for (i, p) in self.object_positions.iter().enumerate() {
             p.parse().map_err(|m| bad(&format!("object_positions[{i}]"), m))?;
         }
+        if !(self.reward_time_limit.is_finite() && self.reward_time_limit > 0.0) {
+            return Err(bad(
+                "reward_time_limit",
+                format!("{} must be a positive number of seconds", self.reward_time_limit),
+            ));
+        }
         if self.max_steps == 0 {
             return Err(bad("max_steps", "must be ≥ 1"));
         }
@@ -496,11 +521,11 @@ impl EnvConfig {
         if !(self.step_seconds.is_finite() && self.step_seconds > 0.0 && self.step_seconds <= 1.0) {
             return Err(bad("step_seconds", format!("{} must be in (0, 1]", self.step_seconds)));
         }
-        if !REWARD_FUNCTIONS.contains(&self.reward_function.as_str()) {
+        if !REWARD_FUNCTIONS.contains(&self.reward_function.as_str()) && !is_reward_file(&self.reward_function) {
             return Err(bad(
                 "reward_function",
                 format!(
-                    "{:?} is not one of {}",
+                    "{:?} is not one of {} nor a Python file (a path ending in .py)",
                     self.reward_function,
                     REWARD_FUNCTIONS.join(", ")
                 ),

@@ -21,7 +21,7 @@ use crate::geometry::{OrientedRect, Pose, Vec2};
 use crate::lidar::{Lidar, LidarParams};
 use crate::objects::{BotParams, Collision, Lane, ObstacleParams, World};
 use crate::params::{compute_progress, RewardParams};
-use crate::reward::{make_reward_fn, RewardFn, RewardInput};
+use crate::reward::{reward_factory, RewardError, RewardFactory, RewardFn, RewardInput};
 use crate::track::{find_prev_next, LoadOptions, Track, TrackError};
 use crate::vector::{ObsDtype, ObsSpec};
 use rand::SeedableRng;
@@ -37,12 +37,24 @@ pub enum EnvBuildError {
     /// would print it twice.
     #[error("world_name: {0}")]
     Track(TrackError),
+    #[error("reward_function: {0}")]
+    Reward(RewardError),
 }
 
 impl From<TrackError> for EnvBuildError {
     fn from(e: TrackError) -> Self {
         EnvBuildError::Track(e)
     }
+}
+
+/// Env `index` of `count`'s first start (fraction of the lap) and direction.
+fn initial_start(cfg: &EnvConfig, index: usize, count: usize) -> (f64, bool) {
+    let mut start = cfg.start_position;
+    if cfg.change_start_position && count > 0 {
+        start = (start + index as f64 / count as f64).rem_euclid(1.0);
+    }
+    let reversed = cfg.reverse_dir ^ (cfg.alternate_driving_direction && index % 2 == 1);
+    (start, reversed)
 }
 
 /// `CLOSEST_OBJ_GAP`: an object this close (along the centreline) to the start moves the
@@ -67,11 +79,21 @@ pub struct EnvShared {
     obs_spec: ObsSpec,
     lidar_offset: Option<usize>,
     camera_offset: Option<usize>,
+    reward: Arc<dyn RewardFactory>,
 }
 
 impl EnvShared {
-    /// Validates the config, loads the track and builds the sensors.
+    /// Validates the config, loads the track and builds the sensors and the reward function
+    /// (a built-in name, or a file through the registered [`crate::reward::RewardProvider`]).
     pub fn new(cfg: &EnvConfig) -> Result<Arc<Self>, EnvBuildError> {
+        cfg.validate()?;
+        let reward = reward_factory(cfg).map_err(EnvBuildError::Reward)?;
+        Self::with_reward(cfg, reward)
+    }
+
+    /// Like [`EnvShared::new`] with a reward function given directly (a Python callable
+    /// from the Python package); `cfg.reward_function` is then only a label.
+    pub fn with_reward(cfg: &EnvConfig, reward: Arc<dyn RewardFactory>) -> Result<Arc<Self>, EnvBuildError> {
         cfg.validate()?;
         let opts = LoadOptions {
             sanitize_waypoints: cfg.sanitize_waypoints,
@@ -137,6 +159,7 @@ impl EnvShared {
             obs_spec,
             lidar_offset,
             camera_offset,
+            reward,
         }))
     }
 
@@ -174,9 +197,31 @@ impl StepOutcome {
     }
 }
 
+/// A reward function failed during a step: where, with the params it was given. The env
+/// that returned it must not be stepped again (its episode is in an undefined state).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "reward function failed on {track} (env {env}, episode {episode}, step {step}):\n{reason}\nparams: {params_json}"
+)]
+pub struct RewardFailure {
+    pub env: usize,
+    pub track: String,
+    /// Episodes this env finished before this one (0: its first).
+    pub episode: u64,
+    /// `params["steps"]` of the failing call.
+    pub step: u64,
+    /// The params dict the function was called with, as JSON.
+    pub params_json: String,
+    /// The function's own error (a Python traceback, a wrong return value, a timeout).
+    pub reason: String,
+}
+
 /// One environment. Build many from one [`EnvShared`].
 pub struct RacerEnv {
     shared: Arc<EnvShared>,
+    /// This env's index in its vector (for error reports) and the vector's size.
+    index: usize,
+    count: usize,
     rng: Pcg64,
     car: CarState,
     world: World,
@@ -207,16 +252,13 @@ impl RacerEnv {
     /// `change_start_position` its first start is spread `index/count` of a lap from
     /// `start_position`, and with `alternate_driving_direction` odd envs start reversed.
     pub fn new(shared: Arc<EnvShared>, seed: u64, index: usize, count: usize) -> Self {
-        let cfg = &shared.cfg;
-        let mut start = cfg.start_position;
-        if cfg.change_start_position && count > 0 {
-            start = (start + index as f64 / count as f64).rem_euclid(1.0);
-        }
-        let reversed = cfg.reverse_dir ^ (cfg.alternate_driving_direction && index % 2 == 1);
-        let reward_fn = make_reward_fn(&cfg.reward_function).expect("validated reward function name");
+        let (start, reversed) = initial_start(&shared.cfg, index, count);
+        let reward_fn = shared.reward.make();
         let world = World::new(shared.obstacles.clone(), shared.bots.clone());
         let beams = shared.lidar.as_ref().map_or(0, Lidar::beams);
         RacerEnv {
+            index,
+            count,
             rng: Pcg64::seed_from_u64(mix_seed(seed, index as u64)),
             car: CarState::default(),
             world,
@@ -240,6 +282,16 @@ impl RacerEnv {
             object_ndists: Vec::new(),
             shared,
         }
+    }
+
+    /// Back to the first episode: the start position and direction this env had when built,
+    /// the episode counter at 0 (with [`RacerEnv::seed`], gymnasium's `reset(seed=...)`:
+    /// the same seed gives the same episodes whatever ran before).
+    pub fn rewind(&mut self) {
+        let (start, reversed) = initial_start(&self.shared.cfg, self.index, self.count);
+        self.start_ndist = start;
+        self.reversed = reversed;
+        self.episode_index = 0;
     }
 
     /// Reseeds the RNG (gymnasium's `reset(seed=...)`).
@@ -323,7 +375,23 @@ impl RacerEnv {
 
     /// One RUN step with an already-decoded command. Writes the observation. Does not reset
     /// when the episode ends: the caller does (and takes the final observation first).
-    pub fn step(&mut self, command: Command, obs_f32: &mut [f32], obs_u8: &mut [u8]) -> StepOutcome {
+    /// Fails only when a user reward function does (built-in rewards never fail).
+    pub fn step(
+        &mut self,
+        command: Command,
+        obs_f32: &mut [f32],
+        obs_u8: &mut [u8],
+    ) -> Result<StepOutcome, RewardFailure> {
+        self.advance(command, obs_f32, obs_u8);
+        self.score()
+    }
+
+    /// The first half of [`RacerEnv::step`]: moves the car and the world, updates the
+    /// params and the status, writes the observation. [`RacerEnv::score`] must follow before
+    /// the next `advance`. [`crate::vec_env::VecEnv`] runs this half on its worker threads
+    /// and the reward calls after it on one thread, so a Python reward takes the GIL once per
+    /// env from one thread instead of contending for it from every worker.
+    pub fn advance(&mut self, command: Command, obs_f32: &mut [f32], obs_u8: &mut [u8]) {
         let shared = Arc::clone(&self.shared);
         let cfg = &shared.cfg;
         let track = shared.track(self.reversed);
@@ -378,19 +446,39 @@ impl RacerEnv {
         } else {
             EpisodeStatus::InProgress
         };
-        let reward = self.reward_fn.reward(&RewardInput {
-            params: &self.params,
-            status: self.status,
-            max_speed: shared.action_space.max_speed(),
-        });
-        self.episode_return += reward;
         self.write_obs(obs_f32, obs_u8);
+    }
+
+    /// The second half of [`RacerEnv::step`]: the reward of the step [`RacerEnv::advance`]
+    /// took, and the episode's bookkeeping when it ended.
+    pub fn score(&mut self) -> Result<StepOutcome, RewardFailure> {
+        let max_speed = self.shared.action_space.max_speed();
+        let reward = self
+            .reward_fn
+            .reward(&RewardInput {
+                params: &self.params,
+                status: self.status,
+                max_speed,
+            })
+            .map_err(|e| self.failure(e))?;
+        self.episode_return += reward;
         if self.status.is_done() {
             self.finish_episode();
         }
-        StepOutcome {
+        Ok(StepOutcome {
             reward,
             status: self.status,
+        })
+    }
+
+    fn failure(&self, e: RewardError) -> RewardFailure {
+        RewardFailure {
+            env: self.index,
+            track: self.track().name().to_string(),
+            episode: self.episode_index,
+            step: self.steps,
+            params_json: serde_json::to_string(&self.params).unwrap_or_else(|e| format!("(not serialisable: {e})")),
+            reason: e.message,
         }
     }
 

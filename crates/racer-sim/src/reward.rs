@@ -17,6 +17,7 @@
 
 use crate::episode::EpisodeStatus;
 use crate::params::RewardParams;
+use std::sync::{Arc, OnceLock};
 
 /// What a reward function sees each step.
 #[derive(Debug, Clone, Copy)]
@@ -34,14 +35,60 @@ pub trait RewardFn: Send {
     fn name(&self) -> &'static str;
     /// Called at the start of every episode, with the prepare step's params.
     fn reset(&mut self, _params: &RewardParams) {}
-    /// The reward for one RUN step.
-    fn reward(&mut self, input: &RewardInput<'_>) -> f64;
+    /// The reward for one RUN step. Built-in functions never fail; a user's function (a
+    /// Python file) can, and the error stops the episode's env (see [`RewardError`]).
+    fn reward(&mut self, input: &RewardInput<'_>) -> Result<f64, RewardError>;
+}
+
+/// A reward function failed: it raised, returned something that is not a finite number, or
+/// took longer than its time limit. `message` says which, with the function's own report
+/// (a Python traceback); the env adds where (track, episode, step, params).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{message}")]
+pub struct RewardError {
+    pub message: String,
+}
+
+impl RewardError {
+    pub fn new(message: impl Into<String>) -> Self {
+        RewardError {
+            message: message.into(),
+        }
+    }
+}
+
+/// Builds one [`RewardFn`] per env from a loaded reward definition (a compiled Python file,
+/// a Python callable). Shared by all envs of a [`crate::env::EnvShared`].
+pub trait RewardFactory: Send + Sync {
+    /// A fresh per-env instance.
+    fn make(&self) -> Box<dyn RewardFn>;
+}
+
+/// Loads reward functions that are not built in: `reward_function` names a file (a path
+/// ending in `.py`). The `racer` program registers the embedded-Python provider at start-up;
+/// racer-sim itself has no Python.
+pub trait RewardProvider: Send + Sync {
+    /// Loads `cfg.reward_function`; the error says why it cannot be used (syntax error, no
+    /// `reward_function` in the file, ...).
+    fn load(&self, cfg: &crate::config::EnvConfig) -> Result<Arc<dyn RewardFactory>, RewardError>;
+}
+
+static PROVIDER: OnceLock<Box<dyn RewardProvider>> = OnceLock::new();
+
+/// Registers the provider for reward files; the first registration wins (one per process).
+pub fn set_reward_provider(provider: Box<dyn RewardProvider>) {
+    let _ = PROVIDER.set(provider);
 }
 
 /// Names accepted by [`make_reward_fn`].
 pub const REWARD_FUNCTIONS: &[&str] = &["time_trial", "object_avoidance", "head_to_bot", "follow_center_line"];
 
-/// Builds a reward function by its config name.
+/// Whether `name` is a reward file rather than a built-in name (it ends in `.py`).
+pub fn is_reward_file(name: &str) -> bool {
+    name.ends_with(".py")
+}
+
+/// Builds a built-in reward function by its config name.
 pub fn make_reward_fn(name: &str) -> Option<Box<dyn RewardFn>> {
     match name {
         "time_trial" => Some(Box::new(TimeTrial)),
@@ -49,6 +96,34 @@ pub fn make_reward_fn(name: &str) -> Option<Box<dyn RewardFn>> {
         "head_to_bot" => Some(Box::new(HeadToBot::default())),
         "follow_center_line" => Some(Box::new(FollowCenterLine)),
         _ => None,
+    }
+}
+
+struct BuiltIn(&'static str);
+
+impl RewardFactory for BuiltIn {
+    fn make(&self) -> Box<dyn RewardFn> {
+        make_reward_fn(self.0).expect("a built-in name")
+    }
+}
+
+/// The factory for `cfg.reward_function`: a built-in name, or a file loaded by the
+/// registered [`RewardProvider`].
+pub fn reward_factory(cfg: &crate::config::EnvConfig) -> Result<Arc<dyn RewardFactory>, RewardError> {
+    let name = cfg.reward_function.as_str();
+    if let Some(builtin) = REWARD_FUNCTIONS.iter().find(|n| **n == name) {
+        return Ok(Arc::new(BuiltIn(builtin)));
+    }
+    match PROVIDER.get() {
+        Some(p) if is_reward_file(name) => p.load(cfg),
+        Some(_) => Err(RewardError::new(format!(
+            "{name:?} is neither a built-in reward ({}) nor a Python file (*.py)",
+            REWARD_FUNCTIONS.join(", ")
+        ))),
+        None => Err(RewardError::new(format!(
+            "{name:?} is a reward file, and this program has no Python reward support \
+             (the `racer` program and the Python package have it)"
+        ))),
     }
 }
 
@@ -107,9 +182,9 @@ impl RewardFn for TimeTrial {
     fn name(&self) -> &'static str {
         "time_trial"
     }
-    fn reward(&mut self, input: &RewardInput<'_>) -> f64 {
+    fn reward(&mut self, input: &RewardInput<'_>) -> Result<f64, RewardError> {
         let dense = gate(input.params) * time_trial_terms(input);
-        dense.max(DENSE_FLOOR) + terminal_terms(input.status)
+        Ok(dense.max(DENSE_FLOOR) + terminal_terms(input.status))
     }
 }
 
@@ -120,7 +195,7 @@ impl RewardFn for ObjectAvoidance {
     fn name(&self) -> &'static str {
         "object_avoidance"
     }
-    fn reward(&mut self, input: &RewardInput<'_>) -> f64 {
+    fn reward(&mut self, input: &RewardInput<'_>) -> Result<f64, RewardError> {
         let p = input.params;
         let mut dense = time_trial_terms(input);
         if let Some((_, d)) = nearest_object(p) {
@@ -132,7 +207,7 @@ impl RewardFn for ObjectAvoidance {
                 dense += 0.1;
             }
         }
-        (gate(p) * dense).max(DENSE_FLOOR) + terminal_terms(input.status)
+        Ok((gate(p) * dense).max(DENSE_FLOOR) + terminal_terms(input.status))
     }
 }
 
@@ -168,7 +243,7 @@ impl RewardFn for HeadToBot {
         self.ahead.clear();
         self.ahead.extend(Self::positions(params).map(|d| d > 0.0));
     }
-    fn reward(&mut self, input: &RewardInput<'_>) -> f64 {
+    fn reward(&mut self, input: &RewardInput<'_>) -> Result<f64, RewardError> {
         let p = input.params;
         let mut dense = time_trial_terms(input);
         if let Some((_, d)) = nearest_object(p) {
@@ -184,7 +259,7 @@ impl RewardFn for HeadToBot {
                 *was_ahead = now_ahead;
             }
         }
-        (gate(p) * dense).max(DENSE_FLOOR) + overtakes + terminal_terms(input.status)
+        Ok((gate(p) * dense).max(DENSE_FLOOR) + overtakes + terminal_terms(input.status))
     }
 }
 
@@ -196,11 +271,11 @@ impl RewardFn for FollowCenterLine {
     fn name(&self) -> &'static str {
         "follow_center_line"
     }
-    fn reward(&mut self, input: &RewardInput<'_>) -> f64 {
+    fn reward(&mut self, input: &RewardInput<'_>) -> Result<f64, RewardError> {
         let p = input.params;
         let d = p.distance_from_center;
         let w = p.track_width;
-        if d <= 0.1 * w {
+        Ok(if d <= 0.1 * w {
             1.0
         } else if d <= 0.25 * w {
             0.5
@@ -208,14 +283,13 @@ impl RewardFn for FollowCenterLine {
             0.1
         } else {
             1e-3
-        }
+        })
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::Arc;
 
     fn base() -> RewardParams {
         RewardParams {
@@ -245,28 +319,28 @@ mod tests {
         let mut f = TimeTrial;
         let p = base();
         // Centred, full speed, aligned: 0.4 + 0.4 + 0.2.
-        assert!((f.reward(&input(&p, EpisodeStatus::InProgress)) - 1.0).abs() < 1e-12);
+        assert!((f.reward(&input(&p, EpisodeStatus::InProgress)).unwrap() - 1.0).abs() < 1e-12);
         // Half-way to the edge: c = 1 − 0.5² = 0.75; heading 90° off: h = 0.
         let q = RewardParams {
             distance_from_center: 0.25,
             heading: 90.0,
             ..base()
         };
-        assert!((f.reward(&input(&q, EpisodeStatus::InProgress)) - (0.3 + 0.4)).abs() < 1e-12);
+        assert!((f.reward(&input(&q, EpisodeStatus::InProgress)).unwrap() - (0.3 + 0.4)).abs() < 1e-12);
         // Off the track: gated to the floor, plus the penalty when it ends the episode.
         let off = RewardParams {
             all_wheels_on_track: false,
             ..base()
         };
-        assert!((f.reward(&input(&off, EpisodeStatus::InProgress)) - DENSE_FLOOR).abs() < 1e-12);
-        assert!((f.reward(&input(&off, EpisodeStatus::OffTrack)) - (DENSE_FLOOR - 10.0)).abs() < 1e-12);
-        assert!((f.reward(&input(&p, EpisodeStatus::LapComplete)) - 2.0).abs() < 1e-12);
+        assert!((f.reward(&input(&off, EpisodeStatus::InProgress)).unwrap() - DENSE_FLOOR).abs() < 1e-12);
+        assert!((f.reward(&input(&off, EpisodeStatus::OffTrack)).unwrap() - (DENSE_FLOOR - 10.0)).abs() < 1e-12);
+        assert!((f.reward(&input(&p, EpisodeStatus::LapComplete)).unwrap() - 2.0).abs() < 1e-12);
         // Facing backwards: h = −1, dense 0.6 stays positive.
         let back = RewardParams {
             heading: 180.0,
             ..base()
         };
-        assert!((f.reward(&input(&back, EpisodeStatus::InProgress)) - 0.6).abs() < 1e-12);
+        assert!((f.reward(&input(&back, EpisodeStatus::InProgress)).unwrap() - 0.6).abs() < 1e-12);
     }
 
     #[test]
@@ -278,11 +352,11 @@ mod tests {
         p.closest_objects = [0, 0];
         p.is_left_of_center = false; // opposite lane: +0.1
         let want = 1.0 - 2.0 * (-1.0f64).exp() + 0.1;
-        assert!((f.reward(&input(&p, EpisodeStatus::InProgress)) - want).abs() < 1e-12);
+        assert!((f.reward(&input(&p, EpisodeStatus::InProgress)).unwrap() - want).abs() < 1e-12);
         // Touching the object: the shaping is clamped at the floor, the crash adds −10.
         p.objects_location = vec![[0.0, 0.0]];
         p.is_left_of_center = true;
-        assert!((f.reward(&input(&p, EpisodeStatus::Crashed)) - (DENSE_FLOOR - 10.0)).abs() < 1e-12);
+        assert!((f.reward(&input(&p, EpisodeStatus::Crashed)).unwrap() - (DENSE_FLOOR - 10.0)).abs() < 1e-12);
     }
 
     #[test]
@@ -293,12 +367,12 @@ mod tests {
         p.objects_distance = vec![3.0];
         p.projection_distance = 2.5; // bot ahead
         f.reset(&p);
-        let r0 = f.reward(&input(&p, EpisodeStatus::InProgress));
+        let r0 = f.reward(&input(&p, EpisodeStatus::InProgress)).unwrap();
         p.projection_distance = 3.2; // car passed it
-        let r1 = f.reward(&input(&p, EpisodeStatus::InProgress));
+        let r1 = f.reward(&input(&p, EpisodeStatus::InProgress)).unwrap();
         assert!((r1 - r0 - 1.0).abs() < 1e-6, "{r0} {r1}");
         // Staying ahead gives no further bonus.
-        let r2 = f.reward(&input(&p, EpisodeStatus::InProgress));
+        let r2 = f.reward(&input(&p, EpisodeStatus::InProgress)).unwrap();
         assert!((r2 - r0).abs() < 1e-6);
         // Across the finish line: bot at 9.8, car at 0.1 → bot behind; car at 9.5 → ahead.
         assert!(signed_arc(9.8, 9.5, 10.0) > 0.0 && signed_arc(9.8, 0.1, 10.0) < 0.0);
@@ -307,7 +381,7 @@ mod tests {
         p.projection_distance = 3.4; // 4.9 m ahead
         f.reset(&p);
         p.projection_distance = 3.2; // now 5.1 m ahead = 4.9 m behind
-        let r3 = f.reward(&input(&p, EpisodeStatus::InProgress));
+        let r3 = f.reward(&input(&p, EpisodeStatus::InProgress)).unwrap();
         assert!((r3 - r0).abs() < 1e-6);
     }
 

@@ -21,9 +21,9 @@ pub struct VecEnv {
     action_spec: ActionSpec,
     batch: StepBatch,
     commands: Vec<Command>,
-    summaries: Vec<Option<EpisodeSummary>>,
     pool: Option<rayon::ThreadPool>,
     threads: usize,
+    autoreset: bool,
 }
 
 impl VecEnv {
@@ -53,11 +53,11 @@ impl VecEnv {
             action_spec: shared.action_space().spec(),
             batch: StepBatch::new(&spec, num_envs),
             commands: vec![Command::default(); num_envs],
-            summaries: vec![None; num_envs],
             envs,
             shared,
             pool,
             threads,
+            autoreset: true,
         }
     }
 
@@ -71,17 +71,45 @@ impl VecEnv {
     pub fn threads(&self) -> usize {
         self.threads
     }
+    /// Same-step auto-reset (the default): an env whose episode ended is reset in the same
+    /// step, its last observation kept in `final_obs`. Off, the env keeps its final state
+    /// (and params) until [`VecEnv::reset_env`]; stepping it before that starts from it.
+    pub fn set_autoreset(&mut self, on: bool) {
+        self.autoreset = on;
+    }
+
+    /// Starts a new episode in env `i` only; with `seed`, reseeds its RNG from `(seed, i)`
+    /// and rewinds it to its first start (so a seed always gives the same episode).
+    pub fn reset_env(&mut self, i: usize, seed: Option<u64>) {
+        let (fl, ul) = (self.batch.obs.f32_len, self.batch.obs.u8_len);
+        let env = &mut self.envs[i];
+        if let Some(seed) = seed {
+            env.seed(seed, i);
+            env.rewind();
+        }
+        let obs = &mut self.batch.obs;
+        env.reset(
+            &mut obs.f32_data[i * fl..(i + 1) * fl],
+            &mut obs.u8_data[i * ul..(i + 1) * ul],
+        );
+    }
+
+    /// Mutable access to the envs (probing poses).
+    pub fn envs_mut(&mut self) -> &mut [RacerEnv] {
+        &mut self.envs
+    }
+
     /// The last step's (or reset's) batch.
     pub fn batch(&self) -> &StepBatch {
         &self.batch
     }
 
     /// Steps every env with already-decoded commands.
-    pub fn step_commands(&mut self, commands: &[Command]) -> &StepBatch {
+    pub fn step_commands(&mut self, commands: &[Command]) -> Result<&StepBatch, EnvError> {
         assert_eq!(commands.len(), self.envs.len(), "one command per env");
         self.commands.copy_from_slice(commands);
-        self.run_step();
-        &self.batch
+        self.run_step()?;
+        Ok(&self.batch)
     }
 
     fn decode(&mut self, actions: Actions<'_>) -> Result<(), EnvError> {
@@ -96,58 +124,68 @@ impl VecEnv {
         Ok(())
     }
 
-    fn run_step(&mut self) {
+    /// Steps every env: the physics, sensors and observations in parallel (one contiguous
+    /// group of envs per worker), then the rewards and auto-resets on this thread, in env
+    /// order. On a reward failure the lowest failing env is reported.
+    fn run_step(&mut self) -> Result<(), EnvError> {
         let groups = self.threads;
         let n = self.envs.len();
         let per = n.div_ceil(groups);
         let (fl, ul) = (self.batch.obs.f32_len, self.batch.obs.u8_len);
         let b = &mut self.batch;
-        let mut work = Work {
+        let work = Work {
             envs: &mut self.envs,
             commands: &self.commands,
             obs_f32: &mut b.obs.f32_data,
             obs_u8: &mut b.obs.u8_data,
-            fin_f32: &mut b.final_obs.f32_data,
-            fin_u8: &mut b.final_obs.u8_data,
-            rewards: &mut b.rewards,
-            terminated: &mut b.terminated,
-            truncated: &mut b.truncated,
-            summaries: &mut self.summaries,
-            first_index: 0,
         };
         match &self.pool {
-            None => work.run(fl, ul),
+            None => work.advance(fl, ul),
             Some(pool) => pool.scope(|s| {
                 let mut rest = work;
                 while !rest.envs.is_empty() {
                     let take = per.min(rest.envs.len());
                     let (head, tail) = rest.split(take, fl, ul);
                     rest = tail;
-                    s.spawn(move |_| {
-                        let mut head = head;
-                        head.run(fl, ul)
-                    });
+                    s.spawn(move |_| head.advance(fl, ul));
                 }
             }),
         }
         b.finished.clear();
-        b.finished.extend(self.summaries.iter_mut().filter_map(Option::take));
+        for (k, env) in self.envs.iter_mut().enumerate() {
+            let out = env.score().map_err(|f| EnvError::Reward(Box::new(f)))?;
+            b.rewards[k] = out.reward as f32;
+            b.terminated[k] = out.terminated();
+            b.truncated[k] = out.truncated();
+            if out.status.is_done() {
+                b.finished.push(EpisodeSummary {
+                    env_index: k,
+                    episode_return: env.episode_return(),
+                    length: env.params().steps as u64,
+                    terminated: out.terminated(),
+                    metrics: env.episode_metrics(),
+                });
+                let (of, ou) = (
+                    &mut b.obs.f32_data[k * fl..(k + 1) * fl],
+                    &mut b.obs.u8_data[k * ul..(k + 1) * ul],
+                );
+                b.final_obs.f32_data[k * fl..(k + 1) * fl].copy_from_slice(of);
+                b.final_obs.u8_data[k * ul..(k + 1) * ul].copy_from_slice(ou);
+                if self.autoreset {
+                    env.reset(of, ou);
+                }
+            }
+        }
+        Ok(())
     }
 }
 
-/// A contiguous group of envs and their rows of every batch buffer.
+/// A contiguous group of envs and their observation rows.
 struct Work<'a> {
     envs: &'a mut [RacerEnv],
     commands: &'a [Command],
     obs_f32: &'a mut [f32],
     obs_u8: &'a mut [u8],
-    fin_f32: &'a mut [f32],
-    fin_u8: &'a mut [u8],
-    rewards: &'a mut [f32],
-    terminated: &'a mut [bool],
-    truncated: &'a mut [bool],
-    summaries: &'a mut [Option<EpisodeSummary>],
-    first_index: usize,
 }
 
 impl<'a> Work<'a> {
@@ -157,62 +195,29 @@ impl<'a> Work<'a> {
         let (c0, c1) = self.commands.split_at(k);
         let (of0, of1) = self.obs_f32.split_at_mut(k * fl);
         let (ou0, ou1) = self.obs_u8.split_at_mut(k * ul);
-        let (ff0, ff1) = self.fin_f32.split_at_mut(k * fl);
-        let (fu0, fu1) = self.fin_u8.split_at_mut(k * ul);
-        let (r0, r1) = self.rewards.split_at_mut(k);
-        let (t0, t1) = self.terminated.split_at_mut(k);
-        let (u0, u1) = self.truncated.split_at_mut(k);
-        let (s0, s1) = self.summaries.split_at_mut(k);
         (
             Work {
                 envs: e0,
                 commands: c0,
                 obs_f32: of0,
                 obs_u8: ou0,
-                fin_f32: ff0,
-                fin_u8: fu0,
-                rewards: r0,
-                terminated: t0,
-                truncated: u0,
-                summaries: s0,
-                first_index: self.first_index,
             },
             Work {
                 envs: e1,
                 commands: c1,
                 obs_f32: of1,
                 obs_u8: ou1,
-                fin_f32: ff1,
-                fin_u8: fu1,
-                rewards: r1,
-                terminated: t1,
-                truncated: u1,
-                summaries: s1,
-                first_index: self.first_index + k,
             },
         )
     }
 
-    fn run(&mut self, fl: usize, ul: usize) {
+    fn advance(self, fl: usize, ul: usize) {
         for (k, env) in self.envs.iter_mut().enumerate() {
-            let of = &mut self.obs_f32[k * fl..(k + 1) * fl];
-            let ou = &mut self.obs_u8[k * ul..(k + 1) * ul];
-            let out = env.step(self.commands[k], of, ou);
-            self.rewards[k] = out.reward as f32;
-            self.terminated[k] = out.terminated();
-            self.truncated[k] = out.truncated();
-            if out.status.is_done() {
-                self.summaries[k] = Some(EpisodeSummary {
-                    env_index: self.first_index + k,
-                    episode_return: env.episode_return(),
-                    length: env.params().steps as u64,
-                    terminated: out.terminated(),
-                    metrics: env.episode_metrics(),
-                });
-                self.fin_f32[k * fl..(k + 1) * fl].copy_from_slice(of);
-                self.fin_u8[k * ul..(k + 1) * ul].copy_from_slice(ou);
-                env.reset(of, ou);
-            }
+            env.advance(
+                self.commands[k],
+                &mut self.obs_f32[k * fl..(k + 1) * fl],
+                &mut self.obs_u8[k * ul..(k + 1) * ul],
+            );
         }
     }
 }
@@ -245,7 +250,7 @@ impl VectorEnv for VecEnv {
     }
     fn step(&mut self, actions: Actions<'_>) -> Result<&StepBatch, EnvError> {
         self.decode(actions)?;
-        self.run_step();
+        self.run_step()?;
         Ok(&self.batch)
     }
 }

@@ -286,7 +286,8 @@ pub struct EpisodeSummary {
     pub metrics: Vec<(&'static str, f64)>,
 }
 
-/// Why a step could not be taken. The env's state is unchanged when this is returned.
+/// Why a step could not be taken. The env's state is unchanged when this is returned,
+/// except after [`EnvError::Reward`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EnvError {
     #[error("env {env}: {reason}")]
@@ -300,6 +301,10 @@ pub enum EnvError {
     },
     #[error("{0} actions given to an env with a {1} action space")]
     WrongActionKind(&'static str, &'static str),
+    /// A user reward function failed (the exception: the env's state is undefined, and it
+    /// must not be stepped again).
+    #[error(transparent)]
+    Reward(#[from] Box<crate::env::RewardFailure>),
 }
 
 /// What one batched step returns. All vectors have `num_envs` entries.

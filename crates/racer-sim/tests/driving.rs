@@ -29,7 +29,7 @@ fn drive(env: &mut RacerEnv, driver: &PurePursuit, max_steps: usize) -> (Episode
         let car_s = env.track().center().project(env.car().pose.pos).s;
         let line = driver.choose_line(env.track(), env.world(), car_s);
         let cmd = driver.command(env.car(), env.shared().car_params(), line);
-        let out = env.step(cmd, &mut f, &mut u);
+        let out = env.step(cmd, &mut f, &mut u).unwrap();
         if out.status.is_done() {
             return (out.status, env.params().progress, env.sim_time());
         }
@@ -126,7 +126,7 @@ fn driving_into_a_box_or_a_bot_is_a_crash() {
     for _ in 0..3000 {
         let line = env.track().inner_lane();
         let cmd = driver.command(env.car(), env.shared().car_params(), line);
-        status = env.step(cmd, &mut f, &mut u).status;
+        status = env.step(cmd, &mut f, &mut u).unwrap().status;
         if status.is_done() {
             break;
         }

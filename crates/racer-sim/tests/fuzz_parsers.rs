@@ -723,7 +723,7 @@ fn parse_config(text: String, drive: bool) -> Result<(), TestCaseError> {
                     .or_else(|_| env.decode(&Actions::Discrete(&[0]), 0)),
             }
             .map_err(|e| e.to_string())?;
-            let out = env.step(cmd, &mut f, &mut u);
+            let out = env.step(cmd, &mut f, &mut u).unwrap();
             if out.status.is_done() {
                 env.reset(&mut f, &mut u);
             }

@@ -53,7 +53,7 @@ fn progress_crosses_the_finish_line_in_both_directions() {
         let mut wrapped_waypoints = false;
         for _ in 0..5000 {
             let cmd = driver.command(e.car(), e.shared().car_params(), e.track().center());
-            let out = e.step(cmd, &mut f, &mut u);
+            let out = e.step(cmd, &mut f, &mut u).unwrap();
             let p = e.params();
             assert!(p.progress >= prev - 1e-9, "progress fell from {prev} to {}", p.progress);
             assert_eq!(p.is_reversed, reverse);
@@ -87,7 +87,7 @@ fn driving_backwards_is_reversed() {
     let mut steps = 0;
     for _ in 0..200 {
         let cmd = driver.command(r.car(), r.shared().car_params(), fwd.center());
-        status = r.step(cmd, &mut f, &mut u).status;
+        status = r.step(cmd, &mut f, &mut u).unwrap().status;
         steps += 1;
         if status.is_done() {
             break;

@@ -131,10 +131,10 @@ impl Agent {
                 .zip(commands.par_iter())
                 .map(|(((env, (f, u)), done), cmd)| {
                     if done.is_some() {
-                        return None;
+                        return Ok(None);
                     }
-                    let out = env.step(*cmd, f, u);
-                    out.status.is_done().then(|| {
+                    let out = env.step(*cmd, f, u)?;
+                    Ok(out.status.is_done().then(|| {
                         let p = env.params();
                         let completed = out.status == EpisodeStatus::LapComplete;
                         EpisodeResult {
@@ -145,9 +145,9 @@ impl Agent {
                             steps: p.steps as u64,
                             episode_return: env.episode_return(),
                         }
-                    })
+                    }))
                 })
-                .collect();
+                .collect::<Result<_, racer_sim::env::RewardFailure>>()?;
             for (k, f) in finished.into_iter().enumerate() {
                 if let Some(r) = f {
                     on_episode(&r);

@@ -259,6 +259,9 @@ impl Experiment {
             }
         }
         exp.ppo.total_iterations = exp.iterations;
+        // A reward file is named relative to the file that names it.
+        exp.env
+            .resolve_reward_path(Path::new(&origin.file).parent().unwrap_or(Path::new("")));
         Ok(exp)
     }
 
@@ -320,8 +323,13 @@ impl Experiment {
             ConfigError::Invalid { field, message } => err(&format!("env.{field}"), format!(": {message}")),
             other => anyhow!("{}: {what}: [env]: {other}", origin.at("env")),
         })?;
-        // Building the env resolves the track (built-in name or waypoint file) and the sensors.
+        // Building the env resolves the track (built-in name or waypoint file), the sensors
+        // and the reward function (a Python file is compiled here, so its syntax errors
+        // come before any training).
         EnvShared::new(&self.env).map_err(|e| {
+            if let racer_sim::env::EnvBuildError::Reward(r) = &e {
+                return err("env.reward_function", format!("= {:?}: {r}", self.env.reward_function));
+            }
             err(
                 "env.world_name",
                 format!(

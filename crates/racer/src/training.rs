@@ -105,6 +105,46 @@ fn mark_last_good(ckdir: &Path, last: Option<&Path>, err: anyhow::Error) -> anyh
     }
 }
 
+/// A stage's copy of its Python reward file, beside its `config.toml`.
+pub const STAGE_REWARD_FILE: &str = "reward_function.py";
+
+/// The reward file a stage trained with: its name in the stage directory and its SHA-256.
+struct KeptReward {
+    file: String,
+    sha256: String,
+}
+
+/// Copies a Python reward file into the stage directory (`reward_function.py`), so the run
+/// says which reward trained it. On resume the file must be unchanged: a run is trained by
+/// one reward function.
+fn keep_reward_file(exp: &Experiment, dir: &Path, resume: bool) -> anyhow::Result<Option<KeptReward>> {
+    if !racer_sim::reward::is_reward_file(&exp.env.reward_function) {
+        return Ok(None);
+    }
+    let src = Path::new(&exp.env.reward_function);
+    let dest = dir.join(STAGE_REWARD_FILE);
+    let text = std::fs::read(src).with_context(|| format!("reading the reward file {}", src.display()))?;
+    let same_file = src.canonicalize().ok() == dest.canonicalize().ok();
+    if resume && dest.is_file() && !same_file {
+        let kept = std::fs::read(&dest).with_context(|| format!("reading {}", dest.display()))?;
+        if kept != text {
+            bail!(
+                "{} differs from {}, the reward this run started with: a run is trained by one reward \
+                 function (start a new run with another --out, or put the old file back)",
+                src.display(),
+                dest.display()
+            );
+        }
+    }
+    if !same_file {
+        write_atomic(&dest, &text)?;
+    }
+    Ok(Some(KeptReward {
+        file: STAGE_REWARD_FILE.to_string(),
+        sha256: racer_rl::files::sha256_file(&dest)?,
+    }))
+}
+
 /// Prints a line above the bar (or plainly when the bar is hidden, e.g. in a log file).
 pub fn say(pb: &indicatif::ProgressBar, line: String) {
     if pb.is_hidden() {
@@ -140,7 +180,22 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut resolved = exp.clone();
     resolved.init_from = init.map(|p| p.display().to_string());
+    let reward = keep_reward_file(exp, dir, resume)?;
+    if let Some(r) = &reward {
+        resolved.env.reward_function = r.file.clone();
+    }
     write_atomic(&dir.join("config.toml"), resolved.to_toml()?.as_bytes())?;
+    // Train with what the run directory holds, so the run is what it records.
+    let mut exp = exp.clone();
+    if reward.is_some() {
+        exp.env.resolve_reward_path(dir);
+        exp.env.reward_function = dir.join(STAGE_REWARD_FILE).display().to_string();
+    }
+    let exp = &exp;
+    let mut model_metadata = exp.model_metadata();
+    if let Some(r) = &reward {
+        model_metadata["reward_function"] = serde_json::json!({ "file": r.file, "sha256": r.sha256 });
+    }
 
     let shared = EnvShared::new(&exp.env).with_context(|| format!("building the env of `{}`", exp.name))?;
     let eval_shared = if exp.eval_episodes > 0 {
@@ -184,7 +239,7 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
             if let Some(init) = init {
                 t.load(init, LoadMode::WeightsOnly)
                     .with_context(|| format!("warm-starting `{}` from {}", exp.name, init.display()))?;
-                t.save_checkpoint(&ckdir, "iter_000000", Some(exp.model_metadata()))?;
+                t.save_checkpoint(&ckdir, "iter_000000", Some(model_metadata.clone()))?;
                 println!("{}: warm start from {} (weights only)", exp.name, init.display());
             }
             t
@@ -207,7 +262,7 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         eval_seed,
         checkpoint_interval: exp.checkpoint_interval,
         checkpoint_dir: ckdir.clone(),
-        model_metadata: Some(exp.model_metadata()),
+        model_metadata: Some(model_metadata),
         wall_seconds_offset: wall0,
     };
     let mut make_env =

@@ -1,7 +1,9 @@
 //! `racer bench-sim`: simulator throughput, in env steps per second.
 
 use anyhow::Context;
+use racer_python::PythonReward;
 use racer_sim::config::{EnvConfig, RaceType, Sensor};
+use racer_sim::env::EnvShared;
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::{Actions, VectorEnv};
 use rand::{Rng, SeedableRng};
@@ -25,7 +27,14 @@ struct Scenario {
     cfg: EnvConfig,
     envs: usize,
     threads: Option<usize>,
+    /// A Python reward function (source, label) instead of `cfg.reward_function`.
+    python_reward: Option<(&'static str, &'static str)>,
 }
+
+/// The two console-style reward functions of `examples/rewards/`, built into the binary so
+/// the benchmark runs from anywhere.
+const FOLLOW_CENTER_LINE: &str = include_str!("../../../../examples/rewards/follow_center_line.py");
+const WAYPOINT_HEADING: &str = include_str!("../../../../examples/rewards/waypoint_heading.py");
 
 pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -45,54 +54,77 @@ pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
             cfg: tt.clone(),
             envs: 1,
             threads: Some(1),
+            python_reward: None,
         },
         Scenario {
             name: "(b) time trial, stereo + LiDAR, all cores",
             cfg: tt.clone(),
             envs: args.envs,
             threads: Some(threads),
+            python_reward: None,
         },
         Scenario {
             name: "(c) object avoidance (6 boxes), stereo + LiDAR, 1 thread",
             cfg: tt.clone().with_race_type(RaceType::ObjectAvoidance),
             envs: 1,
             threads: Some(1),
+            python_reward: None,
         },
         Scenario {
             name: "(c) head-to-bot (3 bots), stereo + LiDAR, 1 thread",
             cfg: tt.clone().with_race_type(RaceType::HeadToBot),
             envs: 1,
             threads: Some(1),
+            python_reward: None,
         },
         Scenario {
             name: "(c) head-to-bot (3 bots), stereo + LiDAR, all cores",
             cfg: tt.clone().with_race_type(RaceType::HeadToBot),
             envs: args.envs,
             threads: Some(threads),
+            python_reward: None,
         },
         Scenario {
             name: "(d) time trial, sensors off, 1 env, 1 thread",
             cfg: off.clone(),
             envs: 1,
             threads: Some(1),
+            python_reward: None,
         },
         Scenario {
             name: "(d) time trial, LiDAR only, 1 env, 1 thread",
             cfg: lidar_only,
             envs: 1,
             threads: Some(1),
+            python_reward: None,
         },
         Scenario {
             name: "(d) head-to-bot, sensors off, 1 env, 1 thread",
             cfg: off.clone().with_race_type(RaceType::HeadToBot),
             envs: 1,
             threads: Some(1),
+            python_reward: None,
         },
         Scenario {
             name: "(d) time trial, sensors off, all cores",
             cfg: off,
             envs: args.envs * 8,
             threads: Some(threads),
+            python_reward: None,
+        },
+        Scenario {
+            name: "(e) time trial, stereo + LiDAR, all cores, Python follow-centre-line reward",
+            cfg: tt.clone(),
+            envs: args.envs,
+            threads: Some(threads),
+            python_reward: Some((FOLLOW_CENTER_LINE, "follow_center_line.py")),
+        },
+        Scenario {
+            name: "(e) time trial, stereo + LiDAR, all cores, Python waypoint-heading reward",
+            cfg: tt.clone(),
+            envs: args.envs,
+            threads: Some(threads),
+            python_reward: Some((WAYPOINT_HEADING, "waypoint_heading.py")),
         },
     ];
     println!(
@@ -116,7 +148,14 @@ pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
 }
 
 fn measure(s: &Scenario, seconds: f64) -> anyhow::Result<f64> {
-    let mut env = VecEnv::new(&s.cfg, s.envs, 1, s.threads)?;
+    let shared = match s.python_reward {
+        None => EnvShared::new(&s.cfg)?,
+        Some((source, label)) => {
+            let limit = std::time::Duration::from_secs_f64(s.cfg.reward_time_limit);
+            EnvShared::with_reward(&s.cfg, PythonReward::from_source(source, label, limit)?)?
+        }
+    };
+    let mut env = VecEnv::from_shared(shared, s.envs, 1, s.threads);
     env.reset(1);
     let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
     let n = env.num_envs();

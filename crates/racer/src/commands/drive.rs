@@ -104,7 +104,7 @@ pub fn run(args: DriveArgs) -> anyhow::Result<()> {
         let car_s = env.track().center().project(env.car().pose.pos).s;
         let line = driver.choose_line(env.track(), env.world(), car_s);
         let cmd = driver.command(env.car(), env.shared().car_params(), line);
-        let out = env.step(cmd, &mut f, &mut u);
+        let out = env.step(cmd, &mut f, &mut u)?;
         write_row(&env, out.reward, out.status.is_done(), &mut trace)?;
         let p = env.params();
         trail.push(racer_sim::geometry::Vec2::new(p.x, p.y));

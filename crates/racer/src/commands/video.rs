@@ -192,7 +192,7 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
         let cmd = env
             .decode(&buf.actions(kind), 0)
             .with_context(|| format!("decoding the action of {}", ckpt.display()))?;
-        let out = env.step(cmd, &mut obs.f32_data, &mut obs.u8_data);
+        let out = env.step(cmd, &mut obs.f32_data, &mut obs.u8_data)?;
         steps += 1;
         record(&env, &obs, &mut trail, &mut shots);
         if out.status.is_done() {

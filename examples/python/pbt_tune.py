@@ -1,0 +1,125 @@
+"""Population based training over racer's own PPO with Ray Tune.
+
+    .deps/venv/bin/python examples/python/pbt_tune.py [--population 4] [--iterations 60]
+
+Each trial is a `racer.Trainer` (Rust PPO on Rust envs). Every `--interval` iterations the
+worse quarter of the population copies the checkpoint of a better trial (exploit) and
+perturbs its learning rate, entropy coefficient and clip range (explore), as in Jaderberg
+et al. (2017), the future work the paper names.
+
+The same script runs on one machine (`ray.init()`) or, unchanged, on a Ray cluster:
+start the head with `ray start --head`, each worker with `ray start --address=HEAD:6379`
+(every node needs the racer wheel installed: `pip install racer-*.whl`), then run this
+script on the head with `RAY_ADDRESS=auto` (`ray.init()` then connects to the cluster).
+"""
+import argparse
+import json
+import os
+import tempfile
+
+import ray
+from ray import tune
+from ray.tune.schedulers import PopulationBasedTraining
+
+import racer
+
+#: The experiment every trial trains: a small-camera time trial that learns in minutes.
+BASE = {
+    "seed": 0,
+    "num_envs": 4,
+    "threads": 1,
+    "device": "cpu",
+    "env": {
+        "world_name": "reInvent2019_wide",
+        "sensor": ["STEREO_CAMERAS"],
+        "camera": {"width": 48, "height": 36, "hfov": 1.13, "pitch_deg": 15.0},
+    },
+    "ppo": {"rollout_steps": 256, "minibatch_size": 128, "epochs": 4, "anneal_lr": False},
+}
+
+#: The hyperparameters PBT explores (`[ppo]` keys).
+MUTATED = ("learning_rate", "ent_coef", "clip_range")
+
+
+class RacerTrainable(tune.Trainable):
+    """A Tune trainable over `racer.Trainer`; checkpoints are racer checkpoints."""
+
+    def setup(self, config):
+        base = json.loads(json.dumps(config.get("base", BASE)))
+        base["seed"] = int(config.get("seed", 0))
+        base["ppo"].update({k: config[k] for k in MUTATED if k in config})
+        self.trainer = racer.Trainer(base)
+        self.restores = 0  # exploit steps this trial took (checkpoints it loaded)
+
+    def step(self):
+        m = self.trainer.train_iteration()
+        return {
+            "ep_rew_mean": m.get("rollout/ep_rew_mean", 0.0),
+            "progress": m.get("race/progress", 0.0),
+            "learning_rate": self.trainer.hyperparameters["learning_rate"],
+            "restores": self.restores,
+        }
+
+    def save_checkpoint(self, checkpoint_dir):
+        self.trainer.save(checkpoint_dir)
+
+    def load_checkpoint(self, checkpoint_dir):
+        self.trainer.restore(checkpoint_dir)
+        # The checkpoint carries its own trial's hyperparameters; keep this trial's
+        # (already perturbed by PBT's explore step).
+        self.trainer.set_hyperparameters(**{k: self.config[k] for k in MUTATED if k in self.config})
+        self.restores += 1
+
+    def reset_config(self, new_config):
+        self.trainer.set_hyperparameters(**{k: new_config[k] for k in MUTATED if k in new_config})
+        self.config = new_config
+        return True
+
+
+def run(population: int, iterations: int, interval: int, storage: str, base: dict = BASE):
+    pbt = PopulationBasedTraining(
+        time_attr="training_iteration",
+        perturbation_interval=interval,
+        hyperparam_mutations={
+            "learning_rate": tune.loguniform(1e-4, 1e-3),
+            "ent_coef": tune.uniform(0.0, 0.02),
+            "clip_range": tune.uniform(0.1, 0.3),
+        },
+        quantile_fraction=0.5 if population < 4 else 0.25,
+    )
+    tuner = tune.Tuner(
+        tune.with_resources(RacerTrainable, {"cpu": 1}),
+        param_space={
+            "base": base,
+            "seed": tune.grid_search(list(range(population))),
+            "learning_rate": 3e-4,
+            "ent_coef": 0.01,
+            "clip_range": 0.2,
+        },
+        tune_config=tune.TuneConfig(scheduler=pbt, metric="ep_rew_mean", mode="max", reuse_actors=True),
+        run_config=tune.RunConfig(
+            name="racer_pbt",
+            storage_path=storage,
+            stop={"training_iteration": iterations},
+            checkpoint_config=tune.CheckpointConfig(checkpoint_frequency=interval, num_to_keep=4),
+            verbose=0,
+        ),
+    )
+    return tuner.fit()
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--population", type=int, default=4)
+    ap.add_argument("--iterations", type=int, default=60)
+    ap.add_argument("--interval", type=int, default=10)
+    ap.add_argument("--storage", default=os.path.abspath("runs/pbt"))
+    a = ap.parse_args()
+    ray.init()  # RAY_ADDRESS=auto connects to a running cluster instead
+    results = run(a.population, a.iterations, a.interval, a.storage)
+    best = results.get_best_result()
+    print(f"best trial: ep_rew_mean {best.metrics['ep_rew_mean']:.1f}, config {best.config}")
+
+
+if __name__ == "__main__":
+    main()

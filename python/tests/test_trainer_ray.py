@@ -1,0 +1,93 @@
+"""racer.Trainer, Ray Tune population based training over it, and RLlib on racer."""
+
+import importlib.util
+import os
+import pathlib
+
+import numpy as np
+import pytest
+
+import racer
+
+EXAMPLES = pathlib.Path(__file__).resolve().parents[2] / "examples" / "python"
+TINY = {
+    "num_envs": 2,
+    "threads": 1,
+    "device": "cpu",
+    "iterations": 4,
+    # Small cameras: the policy sees the track, so different weights drive differently.
+    "env": {"sensor": ["STEREO_CAMERAS"], "camera": {"width": 48, "height": 36, "hfov": 1.13, "pitch_deg": 15.0}},
+    "ppo": {"rollout_steps": 64, "minibatch_size": 32, "epochs": 1},
+}
+
+
+def load(name):
+    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+    m = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(m)
+    return m
+
+
+def test_trainer_iterates_saves_and_restores(tmp_path):
+    t = racer.Trainer(TINY)
+    for k in (1, 2):
+        m = t.train_iteration()
+        assert m["iteration"] == k and m["global_step"] == 64 * k
+        assert np.isfinite(m["train/approx_kl"]) and np.isfinite(m["train/value_loss"])
+    path = t.save(tmp_path)
+    assert pathlib.Path(path).is_file() and (tmp_path / "checkpoint.safetensors").is_file()
+    other = racer.Trainer(TINY, seed=7)  # another start: other weights
+    assert other.evaluate(4) != t.evaluate(4)
+    other.restore(tmp_path)
+    assert (other.iteration, other.global_step) == (2, 128)
+    assert other.evaluate(4) == t.evaluate(4)  # the same weights drive the same episodes
+    other.set_hyperparameters(learning_rate=1e-4, ent_coef=0.0)
+    assert other.hyperparameters["learning_rate"] == 1e-4
+    assert other.train_iteration()["iteration"] == 3
+    with pytest.raises(ValueError, match="not a \\[ppo\\] key"):
+        other.set_hyperparameters(learning_rat=1e-4)
+    with pytest.raises(RuntimeError, match="learning_rate"):
+        other.set_hyperparameters(learning_rate=1e30)
+    lidar = racer.Trainer({**TINY, "env": {"sensor": ["LIDAR"]}})
+    with pytest.raises(ValueError, match="does not fit"):
+        lidar.restore(tmp_path)
+
+
+def test_trainer_reads_an_experiment_toml(tmp_path):
+    (tmp_path / "exp.toml").write_text(
+        'name = "tiny"\nnum_envs = 2\nthreads = 1\niterations = 2\neval_episodes = 0\nrace_type = "object_avoidance"\n'
+        '[env]\nsensor = ["LIDAR"]\n[ppo]\nrollout_steps = 64\nminibatch_size = 32\nepochs = 1\n'
+    )
+    t = racer.Trainer(tmp_path / "exp.toml")
+    assert t.train_iteration()["iteration"] == 1
+
+
+def test_population_based_training_exploits_a_checkpoint(tmp_path):
+    ray = pytest.importorskip("ray")
+    pbt = load("pbt_tune")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        results = pbt.run(population=2, iterations=6, interval=2, storage=str(tmp_path), base=TINY)
+    finally:
+        ray.shutdown()
+    assert not results.errors, results.errors
+    assert all(r.metrics["training_iteration"] == 6 for r in results)
+    # Tune's own record of every exploit (target, source, iterations, configs) ...
+    log = list(tmp_path.rglob("pbt_global.txt"))
+    assert log and log[0].read_text().strip(), "no exploit step happened"
+    # ... and a trainable really loaded another trial's racer checkpoint.
+    assert max(r.metrics["restores"] for r in results) >= 1
+
+
+def test_rllib_ppo_trains_with_two_env_runners():
+    ray = pytest.importorskip("ray")
+    rl = load("rllib_ppo")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        algo = rl.build(env_runners=2, train_batch=400)
+        r = algo.train()
+        assert r["env_runners"]["num_env_steps_sampled"] >= 400
+        assert len(algo.env_runner_group.healthy_worker_ids()) == 2
+        algo.stop()
+    finally:
+        ray.shutdown()

@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Sets up the Python side: a venv in the git-ignored .deps/venv with the `racer` package
+# (built from crates/racer-py by maturin) and what the tests and examples use: gymnasium,
+# Stable-Baselines3, pytest.
+#
+# torch is not downloaded a second time: the venv sees the wheel that setup-libtorch.sh
+# unpacked into .deps/torch (a .pth file). That install holds only the libraries libtorch_cpu
+# links against; `import torch` also loads libtorch_cuda's, so the rest of the wheel's
+# declared CUDA libraries are added to it once (no GPU is needed to import them).
+#
+# Idempotent: the dependencies install once (a stamp file); the racer wheel is rebuilt and
+# reinstalled every run, so the venv always holds the working tree's code.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup-libtorch.sh
+
+VENV=.deps/venv
+TORCH_DIR="$PWD/.deps/torch"
+REQS=python/requirements-dev.txt
+STAMP="$VENV/.installed-$(sha256sum "$REQS" scripts/setup-python.sh | sha256sum | cut -c1-16)"
+
+if [[ ! -f "$TORCH_DIR/.python-importable" ]]; then
+  echo "setup-python: adding torch's CUDA libraries to $TORCH_DIR so that \`import torch\` works ..." >&2
+  TMP="$TORCH_DIR.cuda.$$"
+  rm -rf "$TMP"
+  # The wheel's Requires-Dist for Linux (torch 2.13.0), minus the two setup-libtorch has.
+  python3 -m pip install --quiet --disable-pip-version-check --no-warn-script-location \
+    --target "$TMP" --only-binary=:all: --no-deps \
+    nvidia-cublas==13.1.1.3 nvidia-cuda-nvrtc==13.0.88 nvidia-cudnn-cu13==9.20.0.48 \
+    nvidia-cufft==12.0.0.61 nvidia-cufile==1.15.1.6 nvidia-curand==10.4.0.35 \
+    nvidia-cusolver==12.0.4.66 nvidia-cusparse==12.6.3.3 nvidia-cusparselt-cu13==0.8.1 \
+    nvidia-nccl-cu13==2.29.7 nvidia-nvjitlink==13.5.79 nvidia-nvshmem-cu13==3.4.5 \
+    nvidia-nvtx==13.0.85
+  cp -a "$TMP/nvidia/." "$TORCH_DIR/nvidia/"
+  cp -a "$TMP"/*.dist-info "$TORCH_DIR/"
+  rm -rf "$TMP"
+  touch "$TORCH_DIR/.python-importable"
+fi
+
+if [[ ! -f "$STAMP" ]]; then
+  echo "setup-python: creating $VENV ..." >&2
+  rm -rf "$VENV"
+  python3 -m venv "$VENV"
+  SITE=$("$VENV/bin/python" -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")
+  echo "$TORCH_DIR" > "$SITE/racer-torch.pth"
+  "$VENV/bin/pip" install --quiet --disable-pip-version-check -r "$REQS"
+  # SB3 declares torch, which pip would fetch again with all of CUDA: its other
+  # requirements are in requirements-dev.txt, so install it alone.
+  "$VENV/bin/pip" install --quiet --disable-pip-version-check --no-deps stable-baselines3==2.9.2
+  "$VENV/bin/python" -c "import torch, stable_baselines3, gymnasium" >&2
+  touch "$STAMP"
+fi
+
+echo "setup-python: building the racer wheel ..." >&2
+rm -rf target/wheels
+# --auditwheel skip: racer.Trainer links the project's libtorch in .deps/torch (by rpath);
+# repairing the wheel would copy 1 GB of it into the wheel.
+(cd python && "../$VENV/bin/maturin" build --quiet --release --auditwheel skip -o ../target/wheels) >&2
+"$VENV/bin/pip" install --quiet --disable-pip-version-check --force-reinstall --no-deps target/wheels/racer-*.whl
+echo "setup-python: done ($VENV)" >&2
