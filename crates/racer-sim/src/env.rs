@@ -240,6 +240,10 @@ pub struct RacerEnv {
     episode_return: f64,
     last_model_point: Vec2,
     episode_index: u64,
+    /// The car's pose and progress before the last step (where a race re-places it).
+    before_step: (Pose, f64),
+    /// The object the last step crashed into, if any.
+    crashed_into: Option<usize>,
     // Scratch, reused every step.
     lidar_targets: Vec<OrientedRect>,
     lidar_ranges: Vec<f32>,
@@ -276,6 +280,8 @@ impl RacerEnv {
             episode_return: 0.0,
             last_model_point: Vec2::ZERO,
             episode_index: 0,
+            before_step: (Pose::default(), 0.0),
+            crashed_into: None,
             lidar_targets: Vec::new(),
             lidar_ranges: vec![0.0; beams],
             object_order: Vec::new(),
@@ -395,6 +401,7 @@ impl RacerEnv {
         let shared = Arc::clone(&self.shared);
         let cfg = &shared.cfg;
         let track = shared.track(self.reversed);
+        self.before_step = (self.car.pose, self.params.progress);
         self.command = command;
         let (steer, speed) = shared.car.clip_command(command.steering_angle_deg, command.speed);
         let dt = cfg.step_seconds;
@@ -405,10 +412,11 @@ impl RacerEnv {
 
         let footprint = shared.car.footprint(&self.car.pose);
         let agent_s = track.center().project(self.car.pose.pos).s;
-        let crashed = match self.world.check_collision(track, &footprint, agent_s, self.sim_time) {
-            Collision::Crashed { .. } => true,
-            Collision::None | Collision::HitFromBehind { .. } => false,
+        self.crashed_into = match self.world.check_collision(track, &footprint, agent_s, self.sim_time) {
+            Collision::Crashed { object } => Some(object),
+            Collision::None | Collision::HitFromBehind { .. } => None,
         };
+        let crashed = self.crashed_into.is_some();
         let wheels = shared.car.wheels(&self.car.pose);
         let on = wheels.map(|w| track.on_road(w));
         let all_on = on.iter().all(|&b| b);
@@ -480,6 +488,76 @@ impl RacerEnv {
             params_json: serde_json::to_string(&self.params).unwrap_or_else(|e| format!("(not serialisable: {e})")),
             reason: e.message,
         }
+    }
+
+    /// League-format races (`racer race`), after a step whose lap completed: the next lap
+    /// starts where the car is, at speed, progress counting from 0 again (the simapp's
+    /// continuous laps). Needs a config without `change_start_position`.
+    pub fn race_next_lap(&mut self) {
+        self.status = EpisodeStatus::InProgress;
+        self.steps = 1;
+        self.reverse_count = 0;
+        self.still_count = 0;
+        self.episode_return = 0.0;
+    }
+
+    /// League-format races, after a step that went off track, crashed, reversed or stood
+    /// still: the car is re-placed as the simapp's reset rules do with resets allowed, at
+    /// rest, and `penalty_seconds` pass (the bots drive on) before it may move (facts §4):
+    /// - off track, reversed, immobilised: at the previous step's place along the track, on
+    ///   whichever lane is nearer to the previous pose, heading along the track;
+    /// - crashed into an object: `RESET_BEHIND_DIST` (1 m) behind it, in the other lane.
+    ///
+    /// Writes the observation of the new pose.
+    pub fn race_reset(&mut self, penalty_seconds: f64, obs_f32: &mut [f32], obs_u8: &mut [u8]) {
+        const RESET_BEHIND_DIST: f64 = 1.0;
+        let shared = Arc::clone(&self.shared);
+        let track = shared.track(self.reversed);
+        let center = track.center();
+        let lanes = [track.inner_lane(), track.outer_lane()];
+        let obstacle = (self.status == EpisodeStatus::Crashed)
+            .then_some(self.crashed_into)
+            .flatten()
+            .and_then(|i| self.world.objects().get(i).map(|o| o.pose.pos));
+        let (s, pos) = match obstacle {
+            Some(obj) => {
+                let s = crate::track::wrap_arc(center.project(obj).s - RESET_BEHIND_DIST, track.length())
+                    .rem_euclid(track.length());
+                // The lane farther from the object.
+                let pos = lanes
+                    .iter()
+                    .map(|l| l.project(center.point_at(s)).point)
+                    .max_by(|a, b| a.dist(obj).total_cmp(&b.dist(obj)))
+                    .expect("two lanes");
+                (s, pos)
+            }
+            None => {
+                let prev = self.before_step.0.pos;
+                let s = center.project(prev).s;
+                let pos = lanes
+                    .iter()
+                    .map(|l| l.project(prev).point)
+                    .min_by(|a, b| a.dist(prev).total_cmp(&b.dist(prev)))
+                    .expect("two lanes");
+                (s, pos)
+            }
+        };
+        self.car = CarState::at_rest(Pose {
+            pos,
+            yaw: center.heading_at(s),
+        });
+        self.sim_time += penalty_seconds;
+        self.world.advance(track, self.sim_time);
+        self.status = EpisodeStatus::InProgress;
+        self.reverse_count = 0;
+        self.still_count = 0;
+        self.crashed_into = None;
+        self.prev_progress = self.before_step.1;
+        let wheels = shared.car.wheels(&self.car.pose).map(|w| track.on_road(w));
+        self.update_params(false, wheels.iter().all(|&b| b), !wheels.iter().any(|&b| b));
+        self.prev_progress = self.params.progress;
+        self.last_model_point = shared.car.model_point(&self.car.pose);
+        self.write_obs(obs_f32, obs_u8);
     }
 
     /// The reward parameters of a car placed at base_link `pose` on the first step of an

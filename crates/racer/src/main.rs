@@ -2,6 +2,7 @@
 //! chain once on failure. The work lives in the library crates (racer-sim, racer-rl).
 
 mod commands;
+mod drfc;
 mod evaluation;
 mod experiment;
 mod pictures;
@@ -38,12 +39,17 @@ enum Command {
     /// Train one experiment (TOML) into a stage directory: checkpoints, progress.csv/jsonl,
     /// TensorBoard events, DONE.
     Train(commands::train::TrainArgs),
+    /// A DeepRacer-for-Cloud model folder as a racer experiment TOML.
+    ImportDrfc(commands::import_drfc::ImportDrfcArgs),
     /// Run a manifest's stages in dependency order (resuming an interrupted run), then the
     /// final evaluation.
     Pipeline(commands::pipeline::PipelineArgs),
     /// Evaluate a checkpoint on one track and race type (deterministic policy, N spread
     /// starts, bootstrap 95 % intervals); writes results.json and results.md.
     Eval(commands::eval::EvalArgs),
+    /// A league-format race: N laps, off-track and crash resets after a time penalty, the
+    /// total and lap times, resets and penalties (race.json, race.md, sim-trace.csv, --gif).
+    Race(commands::race::RaceArgs),
     /// Draw the paper's figures (PNG + SVG) and write report.md (Table 6, training metrics)
     /// from a run directory (`<stage>/progress.csv`, `eval/results.json`).
     Report(commands::report::ReportArgs),
@@ -66,8 +72,10 @@ fn main() -> ExitCode {
         Command::BenchSim(a) => commands::bench_sim::run(a),
         Command::BenchLearn(a) => commands::bench_learn::run(a),
         Command::Train(a) => commands::train::run(a),
+        Command::ImportDrfc(a) => commands::import_drfc::run(a),
         Command::Pipeline(a) => commands::pipeline::run(a),
         Command::Eval(a) => commands::eval::run(a),
+        Command::Race(a) => commands::race::run(a),
         Command::Report(a) => commands::report::run(a),
         Command::Video(a) => commands::video::run(a),
         Command::Tracks(a) => commands::tracks::run(a),

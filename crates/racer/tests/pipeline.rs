@@ -271,6 +271,21 @@ fn pipeline_end_to_end_with_warm_start_and_exact_resume() {
     // ... and the same final evaluation.
     let cells = |d: &Path| json(&d.join("eval/results.json"))["cells"].clone();
     assert_eq!(cells(&a), cells(&b), "results.json cells differ");
+    // The league races: one per stage, the same after the kills, and in the report.
+    let league = |d: &Path| {
+        let mut v = json(&d.join("eval/league.json"));
+        for r in v.as_array_mut().unwrap() {
+            r.as_object_mut().unwrap().remove("checkpoint"); // the run directory's path
+        }
+        v
+    };
+    assert_eq!(league(&a).as_array().unwrap().len(), 2);
+    assert_eq!(league(&a), league(&b), "league.json differs");
+    let report = std::fs::read_to_string(a.join("report/report.md")).unwrap();
+    assert!(
+        report.contains("### League-format races") && report.contains("| 1 | "),
+        "{report}"
+    );
     // No temporary or empty files were left behind by the kills.
     for stage in ["first", "second"] {
         for dir in [b.join(stage), b.join(stage).join("checkpoints")] {

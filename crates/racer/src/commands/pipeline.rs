@@ -1,6 +1,7 @@
 //! `racer pipeline`: every stage of a manifest in dependency order, then the final
 //! evaluation (and the report).
 
+use crate::commands::race::{league_table, race, race_env, RaceResult, RaceRules};
 use crate::evaluation::{eval_cell, write_results, Agent, TRACKS};
 use crate::experiment::{resolve_init_path, Manifest};
 use crate::results::EvalResults;
@@ -15,7 +16,8 @@ use std::path::{Path, PathBuf};
 /// Table 6) into OUT_DIR/eval/results.{json,md}: every agent on its native scenario, every
 /// time-trial agent on all three tracks, time-trial agents trained from scratch also on
 /// the object-avoidance and head-to-bot scenarios of the manifest (the no-adaptation
-/// baseline); see `racer eval --help` for the protocol.
+/// baseline); see `racer eval --help` for the protocol. Then a league-format race of every
+/// agent on its native scenario into OUT_DIR/eval/league.{json,md} (`racer race`).
 #[derive(clap::Args)]
 pub struct PipelineArgs {
     /// Manifest TOML: out_dir, final_eval_episodes, [defaults], [[experiment]] (see
@@ -122,6 +124,13 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
         let dir = out.join("eval");
         write_results(&dir, &results)?;
         println!("wrote {}/results.json and results.md", dir.display());
+        let races = league_races(&m, &finals, &dir.join("league"))?;
+        crate::evaluation::write_atomic(
+            &dir.join("league.json"),
+            serde_json::to_string_pretty(&races)?.as_bytes(),
+        )?;
+        crate::evaluation::write_atomic(&dir.join("league.md"), league_table(&races).as_bytes())?;
+        println!("wrote {}/league.json and league.md", dir.display());
     }
     let report = crate::commands::report::write_report(&out).context("writing the report")?;
     println!("wrote {}", report.display());
@@ -154,6 +163,41 @@ pub fn final_evaluation(m: &Manifest, finals: &[(String, PathBuf)]) -> anyhow::R
         }
     }
     Ok(results)
+}
+
+/// A league-format race of every stage's final agent on its native track and race type
+/// (`racer race` defaults: 3 laps, 5 s off-track and collision penalties, 100 resets, 600 s),
+/// obstacles and bots from the final evaluation's seed; sim traces under `dir/<stage>/`.
+pub fn league_races(m: &Manifest, finals: &[(String, PathBuf)], dir: &Path) -> anyhow::Result<Vec<RaceResult>> {
+    let rules = RaceRules {
+        laps: 3,
+        off_track_penalty: 5.0,
+        collision_penalty: 5.0,
+        max_resets: 100,
+        max_seconds: 600.0,
+    };
+    let mut out = Vec::new();
+    for (name, ck) in finals {
+        let Some(e) = m.get(name) else { continue };
+        let agent = Agent::load(name, ck, None)?;
+        let mut cfg = race_env(&agent.env, &e.env.world_name, e.env.race_type(), false);
+        cfg.max_steps = 1_000_000;
+        let stage_dir = dir.join(name);
+        std::fs::create_dir_all(&stage_dir).with_context(|| format!("creating {}", stage_dir.display()))?;
+        let r = race(&agent, &cfg, &rules, m.final_eval_seed, &stage_dir, false)
+            .with_context(|| format!("league race of `{name}`"))?;
+        println!(
+            "league race {name} on {}: {}",
+            e.env.world_name,
+            if r.finished {
+                format!("{:.2} s, {} resets", r.total_time, r.resets.total())
+            } else {
+                format!("DNF after {} laps, {} resets", r.lap_times.len(), r.resets.total())
+            }
+        );
+        out.push(r);
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

@@ -540,6 +540,26 @@ pub fn write_report_to(run_dir: &Path, out: &Path) -> anyhow::Result<PathBuf> {
         }
         None => md.push_str("Not available: `eval/results.json` was not found.\n\n"),
     }
+    let league_path = run_dir.join("eval").join("league.json");
+    if league_path.is_file() {
+        let text =
+            std::fs::read_to_string(&league_path).with_context(|| format!("reading {}", league_path.display()))?;
+        let races: Vec<crate::commands::race::RaceResult> =
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", league_path.display()))?;
+        md.push_str(
+            "### League-format races
+
+",
+        );
+        md.push_str(
+            "As the DeepRacer evaluation runs a race with resets allowed (`racer race`): 3 laps from the start \
+             line, deterministic policy; off track, reversed or stuck puts the car back on the track after a 5 s \
+             penalty, a crash 1 m behind the object after 5 s; total and lap times include the penalties. DNF: \
+             more than 100 resets or 600 s.\n\n",
+        );
+        md.push_str(&crate::commands::race::league_table(&races));
+        md.push('\n');
+    }
 
     // Training.
     md.push_str("## Training dynamics\n\n");

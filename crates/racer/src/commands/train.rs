@@ -9,7 +9,15 @@ pub struct TrainArgs {
     /// Experiment TOML: `name`, `seed`, `num_envs`, `iterations`, `init_from`, `race_type`,
     /// `[env]`, `[ppo]`, `[policy]` (see configs/paper.toml for the keys; a manifest's
     /// experiment tables have the same form).
-    config: PathBuf,
+    #[arg(required_unless_present = "drfc", conflicts_with = "drfc")]
+    config: Option<PathBuf>,
+    /// Train a DeepRacer-for-Cloud model folder instead (model_metadata.json,
+    /// hyperparameters.json, reward_function.py, run.env), as `racer import-drfc` maps it.
+    #[arg(long)]
+    drfc: Option<PathBuf>,
+    /// Iterations of a --drfc run (DRfC itself trains until stopped).
+    #[arg(long, default_value_t = 100, requires = "drfc")]
+    iterations: u64,
     /// Stage directory (default: runs/<name>). Gets config.toml, progress.csv/jsonl,
     /// TensorBoard events, checkpoints/ and DONE.
     #[arg(long)]
@@ -21,7 +29,20 @@ pub struct TrainArgs {
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    let exp = Experiment::from_file(&args.config)?;
+    let exp = match (&args.config, &args.drfc) {
+        (Some(config), _) => Experiment::from_file(config)?,
+        (None, Some(dir)) => {
+            let (exp, text) = crate::commands::import_drfc::import_validated(dir, None, args.iterations)?;
+            let mapped = text.lines().take_while(|l| l.starts_with('#')).count();
+            println!(
+                "{}: imported from {} ({mapped} comment lines list what maps where)",
+                exp.name,
+                dir.display()
+            );
+            exp
+        }
+        (None, None) => unreachable!("clap requires CONFIG or --drfc"),
+    };
     let out = args.out.unwrap_or_else(|| Path::new("runs").join(&exp.name));
     let init = exp
         .init_from

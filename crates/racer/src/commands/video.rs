@@ -136,16 +136,15 @@ pub fn run(args: VideoArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// One recorded step.
-struct Shot {
-    step: u64,
-    car: OrientedRect,
-    trail_len: usize,
-    objects: Vec<SceneObject>,
-    camera: Option<Vec<u8>>,
-    progress: f64,
-    speed: f64,
-    status: EpisodeStatus,
+/// One recorded step: what a GIF frame shows.
+pub struct Shot {
+    pub car: OrientedRect,
+    /// How much of the trail had been driven.
+    pub trail_len: usize,
+    pub objects: Vec<SceneObject>,
+    pub camera: Option<Vec<u8>>,
+    /// The status line.
+    pub text: String,
 }
 
 /// Films one deterministic (argmax / mean action) evaluation episode and writes the GIF.
@@ -171,19 +170,14 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
     let mut shots: Vec<Shot> = Vec::new();
     let record = |env: &RacerEnv, obs: &ObsBatch, trail: &mut Vec<Vec2>, shots: &mut Vec<Shot>| {
         let p = env.params();
-        trail.push(Vec2::new(p.x, p.y));
-        shots.push(Shot {
-            step: shots.len() as u64,
-            car: env.shared().car_params().footprint(&env.car().pose),
-            trail_len: trail.len(),
-            objects: env.world().objects().to_vec(),
-            camera: camera_part
-                .as_ref()
-                .map(|c| obs.u8_data[c.offset..c.offset + c.len()].to_vec()),
-            progress: p.progress,
-            speed: env.car().speed,
-            status: env.status(),
-        });
+        let text = format!(
+            "step {}   progress {:.1} %   {:.2} m/s   {}",
+            shots.len(),
+            p.progress,
+            env.car().speed,
+            env.status().as_str()
+        );
+        shots.push(shot(env, obs, trail, text));
     };
     record(&env, &obs, &mut trail, &mut shots);
     let mut steps = 0;
@@ -200,6 +194,66 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
         }
     }
 
+    let (frames, size) = write_gif(
+        &opts.out,
+        &shots,
+        &trail,
+        env.track(),
+        cam_cfg.as_ref(),
+        &GifOptions {
+            fps: opts.fps,
+            every: opts.every,
+            width: opts.width,
+        },
+    )?;
+    Ok(VideoSummary {
+        steps,
+        frames,
+        size,
+        status: env.status(),
+        progress: env.params().progress,
+        bytes: std::fs::metadata(&opts.out).map(|m| m.len()).unwrap_or(0),
+    })
+}
+
+/// Records what a frame shows of `env` now (the trail gains the car's model point).
+pub fn shot(env: &RacerEnv, obs: &ObsBatch, trail: &mut Vec<Vec2>, text: String) -> Shot {
+    let p = env.params();
+    trail.push(Vec2::new(p.x, p.y));
+    let camera_part = env.shared().obs_spec().parts.iter().find(|p| p.dtype == ObsDtype::U8);
+    Shot {
+        car: env.shared().car_params().footprint(&env.car().pose),
+        trail_len: trail.len(),
+        objects: env.world().objects().to_vec(),
+        camera: camera_part.map(|c| obs.u8_data[c.offset..c.offset + c.len()].to_vec()),
+        text,
+    }
+}
+
+/// How a GIF is laid out and timed.
+pub struct GifOptions {
+    /// Playback frames per second of simulated time.
+    pub fps: u32,
+    /// Draw every k-th shot (default: enough to keep at most [`MAX_FRAMES`]).
+    pub every: Option<usize>,
+    /// Frame width, pixels (at least the enlarged camera images').
+    pub width: u32,
+}
+
+/// Writes `shots` as an animated GIF: the status line, the camera image(s) enlarged 2× when
+/// the car has cameras, and the top-down track with the trail, the objects and the car.
+/// Returns the number of frames and their size.
+pub fn write_gif(
+    out: &std::path::Path,
+    shots: &[Shot],
+    trail: &[Vec2],
+    track: &racer_sim::track::Track,
+    cam_cfg: Option<&racer_sim::camera::CameraConfig>,
+    opts: &GifOptions,
+) -> anyhow::Result<(usize, (u32, u32))> {
+    if shots.is_empty() {
+        bail!("nothing to draw into {}", out.display());
+    }
     let every = opts.every.unwrap_or(shots.len().div_ceil(MAX_FRAMES)).max(1);
     let mut picked: Vec<usize> = (0..shots.len()).step_by(every).collect();
     if picked.last() != Some(&(shots.len() - 1)) {
@@ -208,13 +262,13 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
 
     // Layout: status line, camera row (2× when it fits, else 1×), top-down view below.
     let cam_scale = 2;
-    let cam_w = cam_cfg.as_ref().map_or(0, |c| {
+    let cam_w = cam_cfg.map_or(0, |c| {
         let views = if c.channels() == 2 { 2 } else { 1 };
         (views * c.width * cam_scale + (views - 1) * GAP as usize) as u32
     });
     let width = opts.width.max(cam_w).max(64);
-    let cam_h = cam_cfg.as_ref().map_or(0, |c| (c.height * cam_scale) as u32);
-    let view = TopDownView::fit(env.track(), width, width);
+    let cam_h = cam_cfg.map_or(0, |c| (c.height * cam_scale) as u32);
+    let view = TopDownView::fit(track, width, width);
     let top_y = TEXT_H + if cam_h > 0 { cam_h + GAP } else { 0 };
     let height = top_y + view.height;
     let (w, h) = (width as usize, height as usize);
@@ -222,15 +276,15 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
     let mut background = vec![0u8; view.width as usize * view.height as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut background, (view.width, view.height)).into_drawing_area();
-        draw_track(&root, &view, env.track())?;
+        draw_track(&root, &view, track)?;
     }
     register_font();
-    let file = std::fs::File::create(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+    let file = std::fs::File::create(out).with_context(|| format!("creating {}", out.display()))?;
     let palette = palette();
     let mut enc = gif::Encoder::new(std::io::BufWriter::new(file), width as u16, height as u16, &palette)
-        .with_context(|| format!("writing {}", opts.out.display()))?;
+        .with_context(|| format!("writing {}", out.display()))?;
     enc.set_repeat(gif::Repeat::Infinite)
-        .with_context(|| format!("writing {}", opts.out.display()))?;
+        .with_context(|| format!("writing {}", out.display()))?;
     let delay = ((100.0 * every as f64 / opts.fps.max(1) as f64).round() as u16).max(2);
     let mut frame = vec![0u8; w * h * 3];
     let mut scene = background.clone();
@@ -238,7 +292,7 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
     for (k, &i) in picked.iter().enumerate() {
         let s = &shots[i];
         frame.fill(255);
-        if let (Some(c), Some(img)) = (&cam_cfg, &s.camera) {
+        if let (Some(c), Some(img)) = (cam_cfg, &s.camera) {
             let (cw, ch, rgb) = camera_rgb(c, img, cam_scale);
             let x0 = (w - cw) / 2;
             blit(&mut frame, w, &rgb, cw, ch, x0, TEXT_H as usize);
@@ -246,7 +300,13 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
         scene.copy_from_slice(&background);
         {
             let root = BitMapBackend::with_buffer(&mut scene, (view.width, view.height)).into_drawing_area();
-            draw_scene(&root, &view, &trail[..s.trail_len], &s.objects, Some(&s.car))?;
+            draw_scene(
+                &root,
+                &view,
+                &trail[..s.trail_len.min(trail.len())],
+                &s.objects,
+                Some(&s.car),
+            )?;
         }
         let x0 = (w - view.width as usize) / 2;
         blit(
@@ -260,15 +320,8 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
         );
         {
             let root = BitMapBackend::with_buffer(&mut frame, (width, height)).into_drawing_area();
-            let text = format!(
-                "step {}   progress {:.1} %   {:.2} m/s   {}",
-                s.step,
-                s.progress,
-                s.speed,
-                s.status.as_str()
-            );
             root.draw(&Text::new(
-                text,
+                s.text.as_str(),
                 (8, TEXT_H as i32 / 2),
                 ("sans-serif", 15)
                     .into_font()
@@ -290,18 +343,10 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
             ..gif::Frame::default()
         };
         enc.write_frame(&f)
-            .with_context(|| format!("writing {}", opts.out.display()))?;
+            .with_context(|| format!("writing {}", out.display()))?;
     }
     drop(enc);
-    let last = shots.last().expect("at least the reset state");
-    Ok(VideoSummary {
-        steps,
-        frames: picked.len(),
-        size: (width, height),
-        status: last.status,
-        progress: last.progress,
-        bytes: std::fs::metadata(&opts.out).map(|m| m.len()).unwrap_or(0),
-    })
+    Ok((picked.len(), (width, height)))
 }
 
 fn blit(dst: &mut [u8], dst_w: usize, src: &[u8], w: usize, h: usize, x0: usize, y0: usize) {

@@ -1,0 +1,368 @@
+//! `racer race`: a league-format race, as the DeepRacer evaluation runs one with resets
+//! allowed (DRfC's `DR_EVAL_*` settings): the car drives N laps from the start line; going
+//! off track, reversing or standing still re-places it on the track after the off-track
+//! penalty, a crash after the collision penalty (racer-sim's `race_reset`), and the race goes
+//! on. The result is the total time (penalties included), each lap's time, the resets and
+//! the penalty seconds; the sim trace and an optional GIF show the race.
+
+use super::parse_race_type;
+use super::video::{shot, write_gif, GifOptions, Shot};
+use crate::evaluation::{check_agent_fits, write_atomic, Agent};
+use anyhow::{bail, Context};
+use racer_rl::ppo::{act, ActBuffers};
+use racer_sim::config::{EnvConfig, RaceType};
+use racer_sim::env::{EnvShared, RacerEnv};
+use racer_sim::episode::EpisodeStatus;
+use racer_sim::trace::{TraceRow, SIM_TRACE_HEADER};
+use racer_sim::vector::{ObsBatch, ObsDtype};
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct RaceArgs {
+    /// Checkpoint JSON (`RUN_DIR/<stage>/checkpoints/iter_NNNNNN.json`).
+    checkpoint: PathBuf,
+    /// Track: a built-in WORLD_NAME or a path to a .npy/.csv waypoint file.
+    #[arg(long, default_value = "reInvent2019_wide")]
+    track: String,
+    /// Drive the reversed (clockwise) direction (DR_EVAL_REVERSE_DIRECTION).
+    #[arg(long)]
+    reverse: bool,
+    /// time_trial, object_avoidance or head_to_bot.
+    #[arg(long, default_value = "time_trial", value_parser = parse_race_type)]
+    race_type: RaceType,
+    /// Laps to drive (DR_EVAL_NUMBER_OF_TRIALS with DR_EVAL_IS_CONTINUOUS).
+    #[arg(long, default_value_t = 3)]
+    laps: u32,
+    /// Seconds added for going off track, reversing or standing still (DR_EVAL_OFF_TRACK_PENALTY).
+    #[arg(long, default_value_t = 5.0)]
+    off_track_penalty: f64,
+    /// Seconds added for a crash into an obstacle or a bot (DR_EVAL_COLLISION_PENALTY).
+    #[arg(long, default_value_t = 5.0)]
+    collision_penalty: f64,
+    /// The race ends unfinished after this many resets (DR_EVAL_MAX_RESETS).
+    #[arg(long, default_value_t = 100)]
+    max_resets: u32,
+    /// The race ends unfinished after this many seconds of race time.
+    #[arg(long, default_value_t = 600.0)]
+    max_seconds: f64,
+    /// Experiment or environment TOML the agent was trained with [default: the stage's
+    /// config.toml beside checkpoints/, else the checkpoint's model_metadata].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Seed for obstacle and bot placement.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output directory [default: CHECKPOINT without .json, plus `_race`].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Also film the race as OUT/race.gif.
+    #[arg(long)]
+    gif: bool,
+}
+
+/// How the race was run.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RaceRules {
+    pub laps: u32,
+    pub off_track_penalty: f64,
+    pub collision_penalty: f64,
+    pub max_resets: u32,
+    pub max_seconds: f64,
+}
+
+/// `race.json`: one league-format race.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RaceResult {
+    pub agent: String,
+    pub checkpoint: String,
+    pub track: String,
+    pub race_type: String,
+    pub rules: RaceRules,
+    /// All laps driven before the limits.
+    pub finished: bool,
+    /// Race time, penalties included (s). For an unfinished race: the time when it stopped.
+    pub total_time: f64,
+    /// Each completed lap's time, its penalties included (s).
+    pub lap_times: Vec<f64>,
+    pub resets: Resets,
+    /// Seconds of penalties served.
+    pub penalty_seconds: f64,
+    /// Progress (%) of the lap in progress when an unfinished race stopped.
+    pub last_lap_progress: f64,
+    pub steps: u64,
+}
+
+/// Resets by cause.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct Resets {
+    pub off_track: u32,
+    pub crashed: u32,
+    pub reversed: u32,
+    pub immobilized: u32,
+}
+
+impl Resets {
+    pub fn total(&self) -> u32 {
+        self.off_track + self.crashed + self.reversed + self.immobilized
+    }
+}
+
+pub fn run(args: RaceArgs) -> anyhow::Result<()> {
+    if args.laps == 0 {
+        bail!("--laps must be at least 1");
+    }
+    for (name, v) in [
+        ("--off-track-penalty", args.off_track_penalty),
+        ("--collision-penalty", args.collision_penalty),
+    ] {
+        if !(v.is_finite() && (0.0..=600.0).contains(&v)) {
+            bail!("{name} = {v}: expected seconds in 0 ..= 600");
+        }
+    }
+    if !(args.max_seconds.is_finite() && args.max_seconds > 0.0) {
+        bail!("--max-seconds = {}: expected a positive number", args.max_seconds);
+    }
+    let name = agent_name(&args.checkpoint);
+    let agent = Agent::load(&name, &args.checkpoint, args.config.as_deref())?;
+    let mut env = race_env(&agent.env, &args.track, args.race_type, args.reverse);
+    env.max_steps = 1_000_000; // the race's own limits apply
+    let rules = RaceRules {
+        laps: args.laps,
+        off_track_penalty: args.off_track_penalty,
+        collision_penalty: args.collision_penalty,
+        max_resets: args.max_resets,
+        max_seconds: args.max_seconds,
+    };
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stem = args.checkpoint.with_extension("");
+        PathBuf::from(format!("{}_race", stem.display()))
+    });
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let r = race(&agent, &env, &rules, args.seed, &out, args.gif)?;
+    write_atomic(&out.join("race.json"), serde_json::to_string_pretty(&r)?.as_bytes())?;
+    let table = league_table(std::slice::from_ref(&r));
+    write_atomic(&out.join("race.md"), table.as_bytes())?;
+    print!("{table}");
+    println!(
+        "\nwrote {} (race.json, race.md, sim-trace.csv{})",
+        out.display(),
+        if args.gif { ", race.gif" } else { "" }
+    );
+    Ok(())
+}
+
+/// The stage name of `RUN/<stage>/checkpoints/iter_N.json`, else the file stem.
+pub fn agent_name(checkpoint: &Path) -> String {
+    checkpoint
+        .parent()
+        .filter(|d| d.file_name().is_some_and(|n| n == "checkpoints"))
+        .and_then(Path::parent)
+        .and_then(|d| d.file_name())
+        .or_else(|| checkpoint.file_stem())
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "agent".into())
+}
+
+/// The race's env: the agent's sensors and actions on `track`, fixed start at the line,
+/// fixed direction (DeepRacer evaluations start every race at the start line).
+pub fn race_env(agent_env: &EnvConfig, track: &str, race: RaceType, reverse: bool) -> EnvConfig {
+    let mut cfg = agent_env.clone().with_race_type(race).for_evaluation();
+    cfg.world_name = track.to_string();
+    cfg.reverse_dir = reverse;
+    cfg.start_position = 0.0;
+    cfg.change_start_position = false;
+    cfg.alternate_driving_direction = false;
+    cfg
+}
+
+/// Drives one race (deterministic policy); writes `out/sim-trace.csv` and, with `gif`,
+/// `out/race.gif`.
+pub fn race(
+    agent: &Agent,
+    cfg: &EnvConfig,
+    rules: &RaceRules,
+    seed: u64,
+    out: &Path,
+    gif: bool,
+) -> anyhow::Result<RaceResult> {
+    let shared = EnvShared::new(cfg).with_context(|| format!("building the race env on {}", cfg.world_name))?;
+    check_agent_fits(&agent.checkpoint, &agent.policy, &shared)?;
+    let spec = shared.obs_spec().clone();
+    let policy = &agent.policy.policy;
+    let kind = policy.action_kind();
+    let mut env = RacerEnv::new(shared.clone(), seed, 0, 1);
+    let mut obs = ObsBatch::zeros(&spec, 1);
+    env.reset(&mut obs.f32_data, &mut obs.u8_data);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let mut buf = ActBuffers::default();
+
+    let trace_path = out.join("sim-trace.csv");
+    let mut trace = std::io::BufWriter::new(
+        std::fs::File::create(&trace_path).with_context(|| format!("creating {}", trace_path.display()))?,
+    );
+    writeln!(trace, "{SIM_TRACE_HEADER}")?;
+    let (mut trail, mut shots): (Vec<_>, Vec<Shot>) = (Vec::new(), Vec::new());
+    let mut lap_times = Vec::new();
+    let mut resets = Resets::default();
+    let (mut penalty_seconds, mut lap_start, mut steps) = (0.0, 0.0, 0u64);
+    let mut finished = false;
+    loop {
+        act(policy, &obs, agent.policy.device, true, &mut rng, &mut buf);
+        let cmd = env
+            .decode(&buf.actions(kind), 0)
+            .with_context(|| format!("decoding the action of {}", agent.checkpoint.display()))?;
+        let step = env.step(cmd, &mut obs.f32_data, &mut obs.u8_data)?;
+        steps += 1;
+        let status = step.status;
+        let mut pause = 0.0;
+        match status {
+            EpisodeStatus::LapComplete => {
+                lap_times.push(env.sim_time() - lap_start);
+                lap_start = env.sim_time();
+                if lap_times.len() as u32 >= rules.laps {
+                    finished = true;
+                } else {
+                    env.race_next_lap();
+                }
+            }
+            EpisodeStatus::OffTrack | EpisodeStatus::Reversed | EpisodeStatus::Immobilized | EpisodeStatus::Crashed => {
+                match status {
+                    EpisodeStatus::OffTrack => resets.off_track += 1,
+                    EpisodeStatus::Reversed => resets.reversed += 1,
+                    EpisodeStatus::Immobilized => resets.immobilized += 1,
+                    _ => resets.crashed += 1,
+                }
+                pause = if status == EpisodeStatus::Crashed {
+                    rules.collision_penalty
+                } else {
+                    rules.off_track_penalty
+                };
+                penalty_seconds += pause;
+            }
+            _ => {}
+        }
+        let p = env.params();
+        TraceRow {
+            episode: 0,
+            steps,
+            x: p.x,
+            y: p.y,
+            yaw: p.heading,
+            steer: p.steering_angle,
+            throttle: p.speed,
+            action: -1,
+            reward: step.reward,
+            done: finished,
+            all_wheels_on_track: p.all_wheels_on_track,
+            progress: p.progress,
+            closest_waypoint: p.closest_waypoints[1],
+            track_len: p.track_length,
+            tstamp: env.sim_time(),
+            episode_status: status.as_str(),
+            pause_duration: pause,
+        }
+        .write(&mut trace)?;
+        if gif {
+            let text = format!(
+                "lap {}/{}   {:.1} s   resets {}   {}",
+                (lap_times.len() as u32 + 1).min(rules.laps),
+                rules.laps,
+                env.sim_time(),
+                resets.total(),
+                status.as_str()
+            );
+            shots.push(shot(&env, &obs, &mut trail, text));
+        }
+        if finished || resets.total() > rules.max_resets || env.sim_time() + pause >= rules.max_seconds {
+            break;
+        }
+        if pause > 0.0 {
+            env.race_reset(pause, &mut obs.f32_data, &mut obs.u8_data);
+        }
+    }
+    trace.flush()?;
+    if gif {
+        let cam_cfg = cfg
+            .camera_config()
+            .filter(|_| spec.parts.iter().any(|p| p.dtype == ObsDtype::U8));
+        write_gif(
+            &out.join("race.gif"),
+            &shots,
+            &trail,
+            env.track(),
+            cam_cfg.as_ref(),
+            &GifOptions {
+                fps: 15,
+                every: None,
+                width: 640,
+            },
+        )?;
+    }
+    Ok(RaceResult {
+        agent: agent.name.clone(),
+        checkpoint: agent.checkpoint.display().to_string(),
+        track: cfg.world_name.clone(),
+        race_type: crate::evaluation::race_name(cfg.race_type()).to_string(),
+        rules: rules.clone(),
+        finished,
+        total_time: env.sim_time(),
+        lap_times,
+        resets,
+        penalty_seconds,
+        last_lap_progress: if finished {
+            100.0
+        } else {
+            env.params().progress.max(0.0)
+        },
+        steps,
+    })
+}
+
+/// A markdown league table, fastest finished race first (unfinished races after, by laps
+/// and progress).
+pub fn league_table(results: &[RaceResult]) -> String {
+    let mut rows: Vec<&RaceResult> = results.iter().collect();
+    rows.sort_by(|a, b| {
+        b.finished
+            .cmp(&a.finished)
+            .then(b.lap_times.len().cmp(&a.lap_times.len()))
+            .then(if a.finished {
+                a.total_time.total_cmp(&b.total_time)
+            } else {
+                b.last_lap_progress.total_cmp(&a.last_lap_progress)
+            })
+    });
+    let mut s = String::from(
+        "| # | agent | track | race | laps | total time (s) | lap times (s) | resets (off track / crash / reversed / stuck) | penalties (s) |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
+    );
+    for (i, r) in rows.iter().enumerate() {
+        let laps: Vec<String> = r.lap_times.iter().map(|t| format!("{t:.2}")).collect();
+        let total = if r.finished {
+            format!("{:.2}", r.total_time)
+        } else {
+            format!("DNF ({:.0} % of lap {})", r.last_lap_progress, r.lap_times.len() + 1)
+        };
+        s += &format!(
+            "| {} | {} | {} | {} | {}/{} | {} | {} | {} ({} / {} / {} / {}) | {:.1} |\n",
+            i + 1,
+            r.agent,
+            r.track,
+            r.race_type,
+            r.lap_times.len(),
+            r.rules.laps,
+            total,
+            if laps.is_empty() { "—".into() } else { laps.join(", ") },
+            r.resets.total(),
+            r.resets.off_track,
+            r.resets.crashed,
+            r.resets.reversed,
+            r.resets.immobilized,
+            r.penalty_seconds
+        );
+    }
+    s
+}

@@ -1,0 +1,22 @@
+//! Helpers shared by the CLI integration tests that include this module.
+#![allow(dead_code)]
+
+use std::process::{Command, Output};
+
+/// Runs the racer program with `args` (libtorch on one thread, as CI would), waited for.
+pub fn racer(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_racer"))
+        .env("OMP_NUM_THREADS", "1")
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// stdout then stderr, for assertion messages.
+pub fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
