@@ -13,12 +13,14 @@ passed as `reward_function=` or named in a config (`reward_function = "my_reward
 import gymnasium as gym
 
 from racer import _racer
+from racer._racer import Policy
 from racer.env import RACE_TYPES, RacerEnv, RacerVectorEnv, env_config, render_frame
 from racer.trainer import Trainer
 
 VectorEnv = RacerVectorEnv
 
 __all__ = [
+    "Policy",
     "RACE_TYPES",
     "RacerEnv",
     "RacerVectorEnv",

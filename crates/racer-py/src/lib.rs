@@ -18,6 +18,7 @@ use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::{ActionSpec, Actions, ObsDtype, VectorEnv};
 use std::time::Duration;
 
+mod policy;
 mod trainer;
 
 /// `(env index, episode return, length, {metric: value})` of an ended episode.
@@ -327,6 +328,7 @@ fn _racer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     racer_python::install();
     m.add_class::<Sim>()?;
     m.add_class::<trainer::Trainer>()?;
+    m.add_class::<policy::Policy>()?;
     m.add_function(wrap_pyfunction!(track_names, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(config_json_from_toml, m)?)?;

@@ -70,7 +70,7 @@ pub enum RlError {
 }
 
 impl RlError {
-    pub(crate) fn io(path: impl Into<std::path::PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<std::path::PathBuf>, source: std::io::Error) -> Self {
         RlError::Io {
             path: path.into(),
             source,

@@ -5,6 +5,7 @@ mod commands;
 mod drfc;
 mod evaluation;
 mod experiment;
+mod export;
 mod pictures;
 mod results;
 mod run_lock;
@@ -47,6 +48,9 @@ enum Command {
     /// Evaluate a checkpoint on one track and race type (deterministic policy, N spread
     /// starts, bootstrap 95 % intervals); writes results.json and results.md.
     Eval(commands::eval::EvalArgs),
+    /// A checkpoint as a DeepRacer model folder for the car: model_metadata.json, a frozen
+    /// TensorFlow graph (agent/model.pb), model.onnx, and the .tar.gz the car uploads.
+    Export(commands::export::ExportArgs),
     /// A league-format race: N laps, off-track and crash resets after a time penalty, the
     /// total and lap times, resets and penalties (race.json, race.md, sim-trace.csv, --gif).
     Race(commands::race::RaceArgs),
@@ -76,6 +80,7 @@ fn main() -> ExitCode {
         Command::Pipeline(a) => commands::pipeline::run(a),
         Command::Eval(a) => commands::eval::run(a),
         Command::Race(a) => commands::race::run(a),
+        Command::Export(a) => commands::export::run(a),
         Command::Report(a) => commands::report::run(a),
         Command::Video(a) => commands::video::run(a),
         Command::Tracks(a) => commands::tracks::run(a),

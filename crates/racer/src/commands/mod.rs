@@ -3,6 +3,7 @@ pub mod bench_learn;
 pub mod bench_sim;
 pub mod drive;
 pub mod eval;
+pub mod export;
 pub mod import_drfc;
 pub mod pipeline;
 pub mod probe;

@@ -1,0 +1,113 @@
+"""`racer export`: TensorFlow, onnxruntime and OpenVINO (the car's path) run the exported
+model and act as racer's own network does, on 100 observations from the simulator."""
+
+import json
+import subprocess
+import tarfile
+
+import numpy as np
+import pytest
+
+import racer
+
+MODELS = {
+    # The paper's network: stereo cameras + LiDAR, the five discrete actions.
+    "paper": {"sensor": ["STEREO_CAMERAS", "LIDAR"]},
+    # The single front camera (racer's is RGB), discrete.
+    "rgb": {"sensor": ["FRONT_FACING_CAMERA"]},
+    # A continuous action space on the paper's sensors.
+    "continuous": {
+        "sensor": ["STEREO_CAMERAS", "LIDAR"],
+        "action_space": {"steering_angle": {"low": -30.0, "high": 30.0}, "speed": {"low": 0.5, "high": 2.0}},
+    },
+}
+PREFIX = "main_level/agent/main/online/network_0"
+OUTPUT = "main_level/agent/main/online/network_1/ppo_head_0/policy"
+
+
+def checkpoint(tmp_path, env):
+    t = racer.Trainer(
+        {"num_envs": 2, "threads": 1, "device": "cpu", "iterations": 2, "env": env,
+         "ppo": {"rollout_steps": 64, "minibatch_size": 32, "epochs": 1, "learning_rate": 1e-3}}
+    )
+    for _ in range(2):
+        t.train_iteration()
+    return t.save(tmp_path / "ck")
+
+
+def observations(env_cfg, n=100):
+    env = racer.make(**env_cfg)
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=0)
+    out = []
+    while len(out) < n:
+        out.append(obs)
+        obs, _, term, trunc, _ = env.step(env.action_space.sample() if env_cfg.get("action_space") else int(rng.integers(5)))
+        if term or trunc:
+            obs, _ = env.reset()
+    return out
+
+
+def feeds(obs):
+    """The car's inputs: NHWC float 0–255 images, [1, 64] LiDAR."""
+    f = {}
+    for k, v in obs.items():
+        if v.dtype == np.uint8:
+            f[f"{PREFIX}/{k}/{k}"] = v.transpose(1, 2, 0)[None].astype(np.float32)
+        else:
+            f[f"{PREFIX}/{k}/{k}"] = v[None].astype(np.float32)
+    return f
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_exported_models_act_as_racer_does(tmp_path, racer_bin, name):
+    env_cfg = MODELS[name]
+    ck = checkpoint(tmp_path, env_cfg)
+    out = tmp_path / "model"
+    subprocess.run([racer_bin, "export", ck, "--out", str(out)], check=True, capture_output=True, text=True)
+    meta = json.loads((out / "model_metadata.json").read_text())
+    assert meta["sensor"] == env_cfg["sensor"] and meta["training_algorithm"] == "clipped_ppo"
+    assert ("lidar_config" in meta) == ("LIDAR" in env_cfg["sensor"])
+    with tarfile.open(tmp_path / "model.tar.gz") as tar:
+        assert sorted(tar.getnames()) == ["agent/model.pb", "model_metadata.json"]
+
+    obs = observations(env_cfg)
+    batch = {k: np.stack([o[k] for o in obs]) for k in obs[0]}
+    want = racer.Policy(ck).actor_output(batch)
+    discrete = "action_space" not in env_cfg
+
+    import tensorflow as tf
+
+    graph_def = tf.compat.v1.GraphDef()
+    graph_def.ParseFromString((out / "agent" / "model.pb").read_bytes())
+    graph = tf.Graph()
+    with graph.as_default():
+        tf.compat.v1.import_graph_def(graph_def, name="")
+    with tf.compat.v1.Session(graph=graph) as sess:
+        got_tf = np.concatenate([sess.run(f"{OUTPUT}:0", {f"{k}:0": v for k, v in feeds(o).items()}) for o in obs])
+
+    import onnxruntime as ort
+
+    sess = ort.InferenceSession(str(out / "model.onnx"), providers=["CPUExecutionProvider"])
+    got_onnx = np.concatenate([sess.run([OUTPUT], feeds(o))[0] for o in obs])
+
+    for got in (got_tf, got_onnx):
+        print(f"{name}: max |diff| {np.abs(got - want).max():.2e}")
+        assert got.shape == want.shape
+        assert np.abs(got - want).max() <= 1e-4, np.abs(got - want).max()
+        if discrete:
+            assert np.array_equal(got.argmax(1), want.argmax(1))
+
+    # The car's path: OpenVINO converts the frozen graph; the same actions come out.
+    import openvino as ov
+
+    model = ov.convert_model(str(out / "agent" / "model.pb"))
+    compiled = ov.Core().compile_model(model, "CPU", {"INFERENCE_PRECISION_HINT": "f32"})
+    # OpenVINO's TensorFlow frontend names the inputs as tensors (`<placeholder>:0`).
+    got_ov = np.concatenate(
+        [compiled({f"{k}:0": v for k, v in feeds(o).items()})[compiled.outputs[0]] for o in obs]
+    )
+    if discrete:
+        assert np.array_equal(got_ov.argmax(1), want.argmax(1))
+    else:
+        assert np.abs(got_ov - want).max() <= 1e-3
