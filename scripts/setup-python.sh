@@ -53,8 +53,8 @@ fi
 
 echo "setup-python: building the racer wheel ..." >&2
 rm -rf target/wheels
-# --auditwheel skip: racer.Trainer links the project's libtorch in .deps/torch (by rpath);
+# pyproject.toml sets auditwheel = "skip": racer.Trainer links the project's libtorch in .deps/torch (by rpath);
 # repairing the wheel would copy 1 GB of it into the wheel.
-(cd python && "../$VENV/bin/maturin" build --quiet --release --auditwheel skip -o ../target/wheels) >&2
+(cd python && "../$VENV/bin/maturin" build --quiet --release -o ../target/wheels) >&2
 "$VENV/bin/pip" install --quiet --disable-pip-version-check --force-reinstall --no-deps target/wheels/racer-*.whl
 echo "setup-python: done ($VENV)" >&2

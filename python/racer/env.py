@@ -259,8 +259,10 @@ def render_frame(sim, i: int, obs: dict, size: int = 360) -> np.ndarray:
     scale = (size - 1) / float((hi - lo).max())
     img = np.full((size, size, 3), (30, 110, 40), np.uint8)
 
+    margin = (size - 1 - (hi - lo) * scale) / 2.0  # centre the track in the square
+
     def to_px(p):
-        p = (np.asarray(p) - lo) * scale
+        p = (np.asarray(p) - lo) * scale + margin
         return np.clip(p[:, 0], 0, size - 1).astype(int), np.clip(size - 1 - p[:, 1], 0, size - 1).astype(int)
 
     def poly(line, colour):

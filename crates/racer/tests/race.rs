@@ -77,6 +77,29 @@ fn the_race_result_adds_up_and_the_race_stops_at_its_limits() {
     let gif = std::fs::read(out.join("race.gif")).unwrap();
     assert_eq!(&gif[..6], b"GIF89a");
 
+    // Several agents: each races, one league table ranks them (same agent twice: the same
+    // race, told apart by name).
+    let league = ck.with_file_name("league");
+    let o = racer(&[
+        "race",
+        ck.to_str().unwrap(),
+        ck.to_str().unwrap(),
+        "--max-resets",
+        "2",
+        "--out",
+        league.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let l: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(league.join("league.json")).unwrap()).unwrap();
+    let l = l.as_array().unwrap();
+    assert_eq!(
+        (l[0]["agent"].as_str(), l[1]["agent"].as_str()),
+        (Some("run"), Some("run_2"))
+    );
+    assert_eq!(l[0]["steps"], l[1]["steps"], "the same agent drives the same race");
+    assert!(league.join("run_2/sim-trace.csv").is_file() && league.join("league.md").is_file());
+
     let o = racer(&["race", ck.to_str().unwrap(), "--laps", "0"]);
     assert!(!o.status.success() && text(&o).contains("--laps must be at least 1"));
 }

@@ -22,8 +22,10 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct RaceArgs {
-    /// Checkpoint JSON (`RUN_DIR/<stage>/checkpoints/iter_NNNNNN.json`).
-    checkpoint: PathBuf,
+    /// Checkpoint JSON(s) (`RUN_DIR/<stage>/checkpoints/iter_NNNNNN.json`). Several race one
+    /// after the other on the same track and object placement, ranked in one league table.
+    #[arg(required = true, num_args = 1..)]
+    checkpoints: Vec<PathBuf>,
     /// Track: a built-in WORLD_NAME or a path to a .npy/.csv waypoint file.
     #[arg(long, default_value = "reInvent2019_wide")]
     track: String,
@@ -55,7 +57,8 @@ pub struct RaceArgs {
     /// Seed for obstacle and bot placement.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Output directory [default: CHECKPOINT without .json, plus `_race`].
+    /// Output directory [default: the first CHECKPOINT without .json, plus `_race`]; with
+    /// several checkpoints each agent's files go to OUT/<agent>/ and the league to OUT/.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Also film the race as OUT/race.gif.
@@ -125,10 +128,6 @@ pub fn run(args: RaceArgs) -> anyhow::Result<()> {
     if !(args.max_seconds.is_finite() && args.max_seconds > 0.0) {
         bail!("--max-seconds = {}: expected a positive number", args.max_seconds);
     }
-    let name = agent_name(&args.checkpoint);
-    let agent = Agent::load(&name, &args.checkpoint, args.config.as_deref())?;
-    let mut env = race_env(&agent.env, &args.track, args.race_type, args.reverse);
-    env.max_steps = 1_000_000; // the race's own limits apply
     let rules = RaceRules {
         laps: args.laps,
         off_track_penalty: args.off_track_penalty,
@@ -137,19 +136,48 @@ pub fn run(args: RaceArgs) -> anyhow::Result<()> {
         max_seconds: args.max_seconds,
     };
     let out = args.out.clone().unwrap_or_else(|| {
-        let stem = args.checkpoint.with_extension("");
+        let stem = args.checkpoints[0].with_extension("");
         PathBuf::from(format!("{}_race", stem.display()))
     });
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let r = race(&agent, &env, &rules, args.seed, &out, args.gif)?;
-    write_atomic(&out.join("race.json"), serde_json::to_string_pretty(&r)?.as_bytes())?;
-    let table = league_table(std::slice::from_ref(&r));
-    write_atomic(&out.join("race.md"), table.as_bytes())?;
+    let several = args.checkpoints.len() > 1;
+    let mut results = Vec::new();
+    let mut names: Vec<String> = Vec::new();
+    for ck in &args.checkpoints {
+        let mut name = agent_name(ck);
+        if names.contains(&name) {
+            name = format!("{name}_{}", names.len() + 1);
+        }
+        names.push(name.clone());
+        let agent = Agent::load(&name, ck, args.config.as_deref())?;
+        let mut env = race_env(&agent.env, &args.track, args.race_type, args.reverse);
+        env.max_steps = 1_000_000; // the race's own limits apply
+        let dir = if several { out.join(&name) } else { out.clone() };
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let r = race(&agent, &env, &rules, args.seed, &dir, args.gif)?;
+        write_atomic(&dir.join("race.json"), serde_json::to_string_pretty(&r)?.as_bytes())?;
+        results.push(r);
+    }
+    let table = league_table(&results);
+    if several {
+        write_atomic(
+            &out.join("league.json"),
+            serde_json::to_string_pretty(&results)?.as_bytes(),
+        )?;
+        write_atomic(&out.join("league.md"), table.as_bytes())?;
+    } else {
+        write_atomic(&out.join("race.md"), table.as_bytes())?;
+    }
     print!("{table}");
     println!(
-        "\nwrote {} (race.json, race.md, sim-trace.csv{})",
+        "\nwrote {} ({}race.json, sim-trace.csv{}{})",
         out.display(),
-        if args.gif { ", race.gif" } else { "" }
+        if several {
+            "league.json, league.md, <agent>/"
+        } else {
+            "race.md, "
+        },
+        if args.gif { ", race.gif" } else { "" },
+        if several { " per agent" } else { "" }
     );
     Ok(())
 }
