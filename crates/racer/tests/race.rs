@@ -95,10 +95,10 @@ fn the_race_result_adds_up_and_the_race_stops_at_its_limits() {
     let l = l.as_array().unwrap();
     assert_eq!(
         (l[0]["agent"].as_str(), l[1]["agent"].as_str()),
-        (Some("run"), Some("run_2"))
+        (Some("run/iter_000001"), Some("run/iter_000001 (2)"))
     );
     assert_eq!(l[0]["steps"], l[1]["steps"], "the same agent drives the same race");
-    assert!(league.join("run_2/sim-trace.csv").is_file() && league.join("league.md").is_file());
+    assert!(league.join("run_iter_000001__2_/sim-trace.csv").is_file() && league.join("league.md").is_file());
 
     let o = racer(&["race", ck.to_str().unwrap(), "--laps", "0"]);
     assert!(!o.status.success() && text(&o).contains("--laps must be at least 1"));

@@ -141,17 +141,31 @@ pub fn run(args: RaceArgs) -> anyhow::Result<()> {
     });
     let several = args.checkpoints.len() > 1;
     let mut results = Vec::new();
+    // Agents are named by their stage; checkpoints of one stage by stage and file
+    // (`tt_wide/iter_000040`), and repeats of one file by their place in the list.
+    let stages: Vec<String> = args.checkpoints.iter().map(|c| agent_name(c)).collect();
     let mut names: Vec<String> = Vec::new();
-    for ck in &args.checkpoints {
-        let mut name = agent_name(ck);
+    for (k, ck) in args.checkpoints.iter().enumerate() {
+        let mut name = stages[k].clone();
+        if stages.iter().filter(|s| **s == name).count() > 1 {
+            let stem = ck
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_default();
+            name = format!("{name}/{stem}");
+        }
         if names.contains(&name) {
-            name = format!("{name}_{}", names.len() + 1);
+            name = format!("{name} ({})", k + 1);
         }
         names.push(name.clone());
         let agent = Agent::load(&name, ck, args.config.as_deref())?;
         let mut env = race_env(&agent.env, &args.track, args.race_type, args.reverse);
         env.max_steps = 1_000_000; // the race's own limits apply
-        let dir = if several { out.join(&name) } else { out.clone() };
+        let dir = if several {
+            out.join(name.replace(['/', ' ', '(', ')'], "_"))
+        } else {
+            out.clone()
+        };
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let r = race(&agent, &env, &rules, args.seed, &dir, args.gif)?;
         write_atomic(&dir.join("race.json"), serde_json::to_string_pretty(&r)?.as_bytes())?;
