@@ -116,7 +116,7 @@ def test_vector_env_matches_single_envs_step_for_step():
         a = k % 5
         obs, rew, term, trunc, _ = envs.step(np.array([a, a]))
         o1, r1, t1, u1, _ = single.step(a)
-        assert rew[0] == rew[1] == pytest.approx(r1, abs=0, rel=0) or rew[0] == np.float32(r1)
+        assert rew[0] == rew[1] == np.float32(r1)
         assert np.array_equal(obs["LIDAR"][0], o1["LIDAR"])
         if term[0] or trunc[0]:
             break

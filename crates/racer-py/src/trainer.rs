@@ -142,16 +142,7 @@ impl Trainer {
     fn save(&self, dir: PathBuf) -> PyResult<PathBuf> {
         // The DeepRacer model_metadata fields racer train stores too, so `racer eval`,
         // `racer race` and `racer export` know the sensors and the action space.
-        let cfg = self.shared.config();
-        let sensor: Vec<&str> = cfg.sensor.iter().map(|s| s.name()).collect();
-        let metadata = serde_json::json!({
-            "action_space": cfg.action_space,
-            "sensor": sensor,
-            "neural_network": "DEEP_CONVOLUTIONAL_NETWORK_SHALLOW",
-            "training_algorithm": "clipped_ppo",
-            "action_space_type": cfg.action_space.type_name(),
-            "version": "5",
-        });
+        let metadata = self.shared.config().model_metadata();
         self.trainer
             .save_checkpoint(&dir, CHECKPOINT, Some(metadata))
             .map_err(rl_error)

@@ -401,6 +401,21 @@ impl EnvConfig {
         Ok(cfg)
     }
 
+    /// The DeepRacer `model_metadata.json` fields of a model trained in this env (sensors,
+    /// action space, algorithm): what racer stores in every checkpoint and `racer export`
+    /// writes for the car.
+    pub fn model_metadata(&self) -> serde_json::Value {
+        let sensor: Vec<&str> = self.sensor.iter().map(|s| s.name()).collect();
+        serde_json::json!({
+            "action_space": self.action_space,
+            "sensor": sensor,
+            "neural_network": "DEEP_CONVOLUTIONAL_NETWORK_SHALLOW",
+            "training_algorithm": "clipped_ppo",
+            "action_space_type": self.action_space.type_name(),
+            "version": "5",
+        })
+    }
+
     /// Sets obstacle/bot counts and the reward function for a race type, as the GT
     /// project does (time trial 0/0, object avoidance 6 boxes, head-to-bot 3 bots).
     pub fn with_race_type(mut self, race: RaceType) -> Self {

@@ -88,13 +88,18 @@ impl EnvShared {
     pub fn new(cfg: &EnvConfig) -> Result<Arc<Self>, EnvBuildError> {
         cfg.validate()?;
         let reward = reward_factory(cfg).map_err(EnvBuildError::Reward)?;
-        Self::with_reward(cfg, reward)
+        Self::build(cfg, reward)
     }
 
     /// Like [`EnvShared::new`] with a reward function given directly (a Python callable
     /// from the Python package); `cfg.reward_function` is then only a label.
     pub fn with_reward(cfg: &EnvConfig, reward: Arc<dyn RewardFactory>) -> Result<Arc<Self>, EnvBuildError> {
         cfg.validate()?;
+        Self::build(cfg, reward)
+    }
+
+    /// Loads the track and builds the sensors of a validated config.
+    fn build(cfg: &EnvConfig, reward: Arc<dyn RewardFactory>) -> Result<Arc<Self>, EnvBuildError> {
         let opts = LoadOptions {
             sanitize_waypoints: cfg.sanitize_waypoints,
         };
@@ -301,8 +306,8 @@ impl RacerEnv {
     }
 
     /// Reseeds the RNG (gymnasium's `reset(seed=...)`).
-    pub fn seed(&mut self, seed: u64, index: usize) {
-        self.rng = Pcg64::seed_from_u64(mix_seed(seed, index as u64));
+    pub fn seed(&mut self, seed: u64) {
+        self.rng = Pcg64::seed_from_u64(mix_seed(seed, self.index as u64));
     }
 
     pub fn shared(&self) -> &Arc<EnvShared> {
@@ -521,8 +526,7 @@ impl RacerEnv {
             .and_then(|i| self.world.objects().get(i).map(|o| o.pose.pos));
         let (s, pos) = match obstacle {
             Some(obj) => {
-                let s = crate::track::wrap_arc(center.project(obj).s - RESET_BEHIND_DIST, track.length())
-                    .rem_euclid(track.length());
+                let s = (center.project(obj).s - RESET_BEHIND_DIST).rem_euclid(track.length());
                 // The lane farther from the object.
                 let pos = lanes
                     .iter()

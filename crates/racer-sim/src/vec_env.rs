@@ -84,7 +84,7 @@ impl VecEnv {
         let (fl, ul) = (self.batch.obs.f32_len, self.batch.obs.u8_len);
         let env = &mut self.envs[i];
         if let Some(seed) = seed {
-            env.seed(seed, i);
+            env.seed(seed);
             env.rewind();
         }
         let obs = &mut self.batch.obs;
@@ -235,7 +235,7 @@ impl VectorEnv for VecEnv {
     fn reset(&mut self, seed: u64) -> &ObsBatch {
         let (fl, ul) = (self.batch.obs.f32_len, self.batch.obs.u8_len);
         for (i, env) in self.envs.iter_mut().enumerate() {
-            env.seed(seed, i);
+            env.seed(seed);
             let obs = &mut self.batch.obs;
             env.reset(
                 &mut obs.f32_data[i * fl..(i + 1) * fl],

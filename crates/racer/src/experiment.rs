@@ -349,15 +349,7 @@ impl Experiment {
 
     /// The DeepRacer `model_metadata.json` fields stored in every checkpoint.
     pub fn model_metadata(&self) -> serde_json::Value {
-        let sensor: Vec<&str> = self.env.sensor.iter().map(|s| s.name()).collect();
-        serde_json::json!({
-            "action_space": self.env.action_space,
-            "sensor": sensor,
-            "neural_network": "DEEP_CONVOLUTIONAL_NETWORK_SHALLOW",
-            "training_algorithm": "clipped_ppo",
-            "action_space_type": self.env.action_space.type_name(),
-            "version": "5",
-        })
+        self.env.model_metadata()
     }
 
     /// The resolved experiment as TOML (the stage's `config.toml`).

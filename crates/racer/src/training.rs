@@ -108,16 +108,10 @@ fn mark_last_good(ckdir: &Path, last: Option<&Path>, err: anyhow::Error) -> anyh
 /// A stage's copy of its Python reward file, beside its `config.toml`.
 pub const STAGE_REWARD_FILE: &str = "reward_function.py";
 
-/// The reward file a stage trained with: its name in the stage directory and its SHA-256.
-struct KeptReward {
-    file: String,
-    sha256: String,
-}
-
 /// Copies a Python reward file into the stage directory (`reward_function.py`), so the run
 /// says which reward trained it. On resume the file must be unchanged: a run is trained by
-/// one reward function.
-fn keep_reward_file(exp: &Experiment, dir: &Path, resume: bool) -> anyhow::Result<Option<KeptReward>> {
+/// one reward function. Returns the copy's SHA-256 (`None`: a built-in reward).
+fn keep_reward_file(exp: &Experiment, dir: &Path, resume: bool) -> anyhow::Result<Option<String>> {
     if !racer_sim::reward::is_reward_file(&exp.env.reward_function) {
         return Ok(None);
     }
@@ -139,10 +133,7 @@ fn keep_reward_file(exp: &Experiment, dir: &Path, resume: bool) -> anyhow::Resul
     if !same_file {
         write_atomic(&dest, &text)?;
     }
-    Ok(Some(KeptReward {
-        file: STAGE_REWARD_FILE.to_string(),
-        sha256: racer_rl::files::sha256_file(&dest)?,
-    }))
+    Ok(Some(racer_rl::files::sha256_file(&dest)?))
 }
 
 /// Prints a line above the bar (or plainly when the bar is hidden, e.g. in a log file).
@@ -180,21 +171,18 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut resolved = exp.clone();
     resolved.init_from = init.map(|p| p.display().to_string());
-    let reward = keep_reward_file(exp, dir, resume)?;
-    if let Some(r) = &reward {
-        resolved.env.reward_function = r.file.clone();
-    }
-    write_atomic(&dir.join("config.toml"), resolved.to_toml()?.as_bytes())?;
     // Train with what the run directory holds, so the run is what it records.
     let mut exp = exp.clone();
-    if reward.is_some() {
-        exp.env.resolve_reward_path(dir);
+    let reward_sha256 = keep_reward_file(&exp, dir, resume)?;
+    if reward_sha256.is_some() {
+        resolved.env.reward_function = STAGE_REWARD_FILE.into();
         exp.env.reward_function = dir.join(STAGE_REWARD_FILE).display().to_string();
     }
+    write_atomic(&dir.join("config.toml"), resolved.to_toml()?.as_bytes())?;
     let exp = &exp;
     let mut model_metadata = exp.model_metadata();
-    if let Some(r) = &reward {
-        model_metadata["reward_function"] = serde_json::json!({ "file": r.file, "sha256": r.sha256 });
+    if let Some(sha256) = &reward_sha256 {
+        model_metadata["reward_function"] = serde_json::json!({ "file": STAGE_REWARD_FILE, "sha256": sha256 });
     }
 
     let shared = EnvShared::new(&exp.env).with_context(|| format!("building the env of `{}`", exp.name))?;

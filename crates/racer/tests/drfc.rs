@@ -113,51 +113,42 @@ fn what_racer_cannot_honour_is_refused_with_file_and_line() {
         std::fs::copy(example("time_trial").join(f), d.join(f)).unwrap();
     }
     let dir = d.to_str().unwrap();
-    let mm = std::fs::read_to_string(d.join("model_metadata.json")).unwrap();
-    std::fs::write(d.join("model_metadata.json"), mm.replace("clipped_ppo", "sac")).unwrap();
-    let o = racer(&["import-drfc", dir]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        text(&o).contains("model_metadata.json: `training_algorithm` = \"sac\": racer trains PPO only"),
-        "{}",
-        text(&o)
-    );
-    std::fs::write(d.join("model_metadata.json"), mm).unwrap();
-
-    let env = std::fs::read_to_string(d.join("run.env")).unwrap();
-    std::fs::write(
-        d.join("run.env"),
-        env.replace("DR_RACE_TYPE=TIME_TRIAL", "DR_RACE_TYPE=DRAG_RACE"),
-    )
-    .unwrap();
-    let o = racer(&["import-drfc", dir]);
-    assert!(
-        text(&o).contains("run.env:3: DR_RACE_TYPE = \"DRAG_RACE\": expected TIME_TRIAL"),
-        "{}",
-        text(&o)
-    );
-    std::fs::write(d.join("run.env"), env.replace("reInvent2019_wide", "no_such_world")).unwrap();
-    let o = racer(&["import-drfc", dir]);
-    assert!(
-        text(&o).contains("`env.world_name` = \"no_such_world\""),
-        "{}",
-        text(&o)
-    );
-    std::fs::write(d.join("run.env"), env).unwrap();
-
-    let hp = std::fs::read_to_string(d.join("hyperparameters.json")).unwrap();
-    std::fs::write(
-        d.join("hyperparameters.json"),
-        hp.replace("\"stack_size\": 1", "\"stack_size\": 3"),
-    )
-    .unwrap();
-    let o = racer(&["import-drfc", dir]);
-    assert!(
-        text(&o).contains("`stack_size` = 3: racer has no frame stacking yet"),
-        "{}",
-        text(&o)
-    );
-    std::fs::write(d.join("hyperparameters.json"), hp).unwrap();
+    // (file, text to replace, its replacement, what the error must say): one edit at a time.
+    let cases = [
+        (
+            "model_metadata.json",
+            "clipped_ppo",
+            "sac",
+            "model_metadata.json: `training_algorithm` = \"sac\": racer trains PPO only",
+        ),
+        (
+            "run.env",
+            "DR_RACE_TYPE=TIME_TRIAL",
+            "DR_RACE_TYPE=DRAG_RACE",
+            "run.env:3: DR_RACE_TYPE = \"DRAG_RACE\": expected TIME_TRIAL",
+        ),
+        (
+            "run.env",
+            "reInvent2019_wide",
+            "no_such_world",
+            "`env.world_name` = \"no_such_world\"",
+        ),
+        (
+            "hyperparameters.json",
+            "\"stack_size\": 1",
+            "\"stack_size\": 3",
+            "`stack_size` = 3: racer has no frame stacking yet",
+        ),
+    ];
+    for (file, from, to, want) in cases {
+        let original = std::fs::read_to_string(d.join(file)).unwrap();
+        assert!(original.contains(from), "{file} has no {from:?}");
+        std::fs::write(d.join(file), original.replace(from, to)).unwrap();
+        let o = racer(&["import-drfc", dir]);
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        assert!(text(&o).contains(want), "{file}: {}", text(&o));
+        std::fs::write(d.join(file), original).unwrap();
+    }
 
     std::fs::remove_file(d.join("reward_function.py")).unwrap();
     let o = racer(&["import-drfc", dir]);

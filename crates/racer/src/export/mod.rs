@@ -22,7 +22,7 @@ pub const OUTPUT_NAME: &str = "main_level/agent/main/online/network_1/ppo_head_0
 
 use crate::evaluation::agent_env_config;
 use anyhow::Context;
-use racer_sim::config::{EnvConfig, Sensor};
+use racer_sim::config::EnvConfig;
 use std::path::{Path, PathBuf};
 
 /// What `racer export` wrote.
@@ -33,26 +33,19 @@ pub struct Exported {
 }
 
 /// The DeepRacer `model_metadata.json` of a model trained with `env` (the keys the car's
-/// model loader and DRfC read; `lidar_config` in the car's form: every key it requires).
-pub fn model_metadata(env: &EnvConfig) -> serde_json::Value {
-    let sensor: Vec<&str> = env.sensor.iter().map(|s| s.name()).collect();
-    let mut m = serde_json::json!({
-        "action_space": env.action_space,
-        "action_space_type": env.action_space.type_name(),
-        "sensor": sensor,
-        "neural_network": "DEEP_CONVOLUTIONAL_NETWORK_SHALLOW",
-        "training_algorithm": "clipped_ppo",
-        "version": "5",
-    });
-    if env.sensor.contains(&Sensor::Lidar) {
+/// model loader and DRfC read), with `lidar_config` in the car's form (every key it
+/// requires) when the network has a LiDAR input of `lidar_beams` values.
+pub fn model_metadata(env: &EnvConfig, lidar_beams: Option<usize>) -> serde_json::Value {
+    let mut m = env.model_metadata();
+    if let Some(beams) = lidar_beams {
         let (min_angle, max_angle) = if env.lidar.layout == "simapp300" {
             (-150.0, 150.0)
         } else {
             (-180.0, 180.0)
         };
         m["lidar_config"] = serde_json::json!({
-            "num_values": 64,
-            "num_sectors": 64,
+            "num_values": beams,
+            "num_sectors": beams,
             "min_angle": min_angle,
             "max_angle": max_angle,
             "min_distance": env.lidar.min_range,
@@ -70,7 +63,7 @@ pub fn export(checkpoint: &Path, config: Option<&Path>, out: &Path) -> anyhow::R
     let (net, _meta) = net::PolicyNet::load(checkpoint)?;
     let env = agent_env_config(checkpoint, config)?;
     std::fs::create_dir_all(out.join("agent")).with_context(|| format!("creating {}", out.display()))?;
-    let metadata = serde_json::to_string_pretty(&model_metadata(&env))?;
+    let metadata = serde_json::to_string_pretty(&model_metadata(&env, net.lidar.as_ref().map(|l| l.beams)))?;
     let write = |rel: &str, bytes: &[u8]| racer_rl::files::write_atomic(&out.join(rel), bytes);
     write("model_metadata.json", metadata.as_bytes())?;
     write("agent/model.pb", &tf::graph_def(&net))?;

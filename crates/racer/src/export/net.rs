@@ -147,8 +147,21 @@ impl PolicyNet {
         for part in &meta.observation_spec.parts {
             match (part.name.as_str(), part.dtype) {
                 (name @ ("STEREO_CAMERAS" | "FRONT_FACING_CAMERA"), ObsDtype::U8) => {
-                    let (c, h, w) = (part.shape[0], part.shape[1], part.shape[2]);
                     let stereo = name == "STEREO_CAMERAS";
+                    let &[c, h, w] = part.shape.as_slice() else {
+                        bail!(
+                            "{}: `{name}` has shape {:?}; expected [channels, height, width]",
+                            json.display(),
+                            part.shape
+                        );
+                    };
+                    if c != if stereo { 2 } else { 3 } {
+                        bail!(
+                            "{}: `{name}` has {c} channels; expected {}",
+                            json.display(),
+                            if stereo { 2 } else { 3 }
+                        );
+                    }
                     let base = if stereo { "encoder.stereo" } else { "encoder.front" };
                     let eye_names: &[&str] = if stereo { &["left", "right"] } else { &["rgb"] };
                     let eye_in = if stereo { 1 } else { 3 };
@@ -185,7 +198,13 @@ impl PolicyNet {
                     });
                 }
                 ("LIDAR", ObsDtype::F32) => {
-                    let n = part.shape[0];
+                    let &[n] = part.shape.as_slice() else {
+                        bail!(
+                            "{}: `LIDAR` has shape {:?}; expected [beams]",
+                            json.display(),
+                            part.shape
+                        );
+                    };
                     let conv1 = weights.conv("encoder.lidar.conv1", 1, &cfg.lidar_conv1, false)?;
                     let conv2 = weights.conv(
                         "encoder.lidar.conv2",
