@@ -32,10 +32,13 @@
 //! racer's own options (no simapp key): `max_steps` (100 000), `immobilized_steps` (15),
 //! `immobilized_distance` (0.0003 m), `step_seconds` (1/15), `sanitize_waypoints` (true),
 //! `reward_function` (`time_trial`), and the `[car]`, `[lidar]`, `[camera]` tables.
+//! `[car] model` is `"kinematic"` (default: no slip) or `"dynamic"` (tyre slip and a grip
+//! limit, with the keys `mass`, `yaw_inertia`, `cg_x`, `friction`, `cornering_stiffness`,
+//! `dynamic_substeps`; see `car/dynamic.rs`).
 
 use crate::action::ActionSpace;
 use crate::camera::{CameraConfig, CameraKind};
-use crate::car::CarParams;
+use crate::car::{CarModel, CarParams, DynamicParams};
 use crate::lidar::{LidarLayout, LidarParams};
 use crate::objects::{BotParams, Lane, ObstacleParams};
 use crate::reward::{is_reward_file, REWARD_FUNCTIONS};
@@ -130,31 +133,55 @@ impl ObjectPosition {
     }
 }
 
-/// `[car]`: the car model (see [`CarParams`] for the sources of the defaults).
+/// `[car]`: the car model (see [`CarParams`] and [`DynamicParams`] for the sources of the
+/// defaults).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CarConfig {
+    /// `"kinematic"` (default: no slip, the simapp-faithful fast model) or `"dynamic"`
+    /// (single-track model with tyre slip and a grip limit: the car can slide).
+    pub model: CarModel,
     /// Speed response time constant, s (0 = instant, like the simapp v6 controllers).
     pub speed_time_constant: f64,
     /// Steering response time constant, s.
     pub steering_time_constant: f64,
-    /// Integration sub-steps per control step.
+    /// Integration sub-steps per control step (kinematic model).
     pub substeps: u32,
     pub min_speed: f64,
     pub max_speed: f64,
     pub max_steering_deg: f64,
+    /// Dynamic model: total mass, kg (URDF links: 6.86).
+    pub mass: f64,
+    /// Dynamic model: yaw moment of inertia about the CG, kg·m² (URDF links: 0.085).
+    pub yaw_inertia: f64,
+    /// Dynamic model: CG x in base_link, m (URDF links: −0.00087).
+    pub cg_x: f64,
+    /// Dynamic model: tyre friction coefficient μ (URDF: 0.5).
+    pub friction: f64,
+    /// Dynamic model: cornering stiffness per unit load, 1/rad (default 5).
+    pub cornering_stiffness: f64,
+    /// Dynamic model: integration sub-steps per control step (default 16).
+    pub dynamic_substeps: u32,
 }
 
 impl Default for CarConfig {
     fn default() -> Self {
         let p = CarParams::default();
+        let d = &p.dynamics;
         CarConfig {
+            model: p.model,
             speed_time_constant: p.speed_time_constant,
             steering_time_constant: p.steering_time_constant,
             substeps: p.substeps,
             min_speed: p.min_speed,
             max_speed: p.max_speed,
             max_steering_deg: p.max_steering_deg,
+            mass: d.mass,
+            yaw_inertia: d.yaw_inertia,
+            cg_x: d.cg_x,
+            friction: d.friction,
+            cornering_stiffness: d.cornering_stiffness,
+            dynamic_substeps: d.substeps,
         }
     }
 }
@@ -589,6 +616,15 @@ impl EnvConfig {
             min_speed: self.car.min_speed,
             max_speed: self.car.max_speed,
             max_steering_deg: self.car.max_steering_deg,
+            model: self.car.model,
+            dynamics: DynamicParams {
+                mass: self.car.mass,
+                yaw_inertia: self.car.yaw_inertia,
+                cg_x: self.car.cg_x,
+                friction: self.car.friction,
+                cornering_stiffness: self.car.cornering_stiffness,
+                substeps: self.car.dynamic_substeps,
+            },
             ..CarParams::default()
         }
     }
@@ -733,6 +769,14 @@ speed_time_constant = 0.0
             ("step_seconds = 0.0", "step_seconds"),
             ("immobilized_steps = 0", "immobilized_steps"),
             ("[car]\nmax_speed = nan", "car"),
+            ("[car]\nmodel = \"drift\"", "model"),
+            ("[car]\nmodel = 1", "model"),
+            ("[car]\nfriction = 0.0", "friction"),
+            ("[car]\nmass = -1.0", "mass"),
+            ("[car]\nyaw_inertia = inf", "yaw_inertia"),
+            ("[car]\ncg_x = 0.5", "cg_x"),
+            ("[car]\ncornering_stiffness = nan", "cornering_stiffness"),
+            ("[car]\ndynamic_substeps = 0", "dynamic_substeps"),
         ];
         for (text, field) in cases {
             let e = EnvConfig::from_toml_str(text, "bad.toml").unwrap_err().to_string();
@@ -774,5 +818,45 @@ speed_time_constant = 0.0
         assert!("drift".parse::<RaceType>().is_err());
         let e = EnvConfig::default().for_evaluation();
         assert!(!e.change_start_position && !e.alternate_driving_direction);
+    }
+
+    #[test]
+    fn car_model_key() {
+        // `model = "kinematic"` is the default car, and it drives exactly as the default does.
+        let c = EnvConfig::from_toml_str("[car]\nmodel = \"kinematic\"", "k.toml").unwrap();
+        assert_eq!(c.car, CarConfig::default());
+        assert_eq!(c.car_params(), CarParams::default());
+        let drive = |p: &CarParams| {
+            let mut s = crate::car::CarState::at_rest(crate::geometry::Pose::new(0.5, -1.0, 2.0));
+            let mut poses = Vec::new();
+            for k in 0..200 {
+                let (steer, speed) = p.clip_command(40.0 * (0.13 * k as f64).cos(), 0.2 * (k % 25) as f64);
+                s.advance(p, steer, speed, 1.0 / 15.0);
+                poses.push([s.pose.pos.x, s.pose.pos.y, s.pose.yaw].map(f64::to_bits));
+            }
+            poses
+        };
+        assert_eq!(drive(&c.car_params()), drive(&CarParams::default()));
+
+        let text = "[car]\nmodel = \"dynamic\"\nfriction = 0.8\ncornering_stiffness = 8.0\ndynamic_substeps = 8";
+        let d = EnvConfig::from_toml_str(text, "d.toml").unwrap();
+        let p = d.car_params();
+        assert_eq!(p.model, CarModel::Dynamic);
+        assert_eq!(
+            (p.dynamics.friction, p.dynamics.cornering_stiffness, p.dynamics.substeps),
+            (0.8, 8.0, 8)
+        );
+        assert_eq!(p.dynamics.mass, DynamicParams::default().mass);
+        assert_ne!(drive(&p), drive(&CarParams::default()));
+        let back = EnvConfig::from_toml_str(&toml::to_string(&d).unwrap(), "rt.toml").unwrap();
+        assert_eq!(back, d);
+
+        let e = EnvConfig::from_toml_str("[car]\nmodel = \"Dynamic\"", "bad.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("bad.toml") && e.contains("model") && e.contains("\"kinematic\", \"dynamic\""),
+            "{e}"
+        );
     }
 }

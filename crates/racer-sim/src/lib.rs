@@ -12,7 +12,8 @@
 //! - [`objects`]: obstacle boxes and bot cars: placement, bot motion, collisions with the agent.
 //! - [`lidar`]: the LiDAR beam layout, exact ray casts against the objects, sector LiDAR.
 //! - [`camera`]: the stereo / front RGB camera images (floor texture, mip-mapping, boxes).
-//! - [`car`]: car dimensions and the kinematic bicycle with actuator lag.
+//! - [`car`]: car dimensions, actuator lag, the kinematic bicycle (default) and the
+//!   dynamic single-track model with tyre slip (`[car] model = "dynamic"`).
 //! - [`action`]: `model_metadata.json` action spaces and action decoding.
 //! - [`params`]: the AWS reward-function parameters and the progress formula.
 //! - [`reward`]: reward functions over the parameters (the paper's three), by name.

@@ -1,4 +1,4 @@
-//! The DeepRacer car: dimensions and a kinematic bicycle with first-order actuator lag.
+//! The DeepRacer car: dimensions, actuator lag, and two ways to move it.
 //!
 //! The simapp drives the car through Gazebo joint controllers (facts §3.1): the same steering
 //! angle on both front hinges (no Ackermann geometry) and one wheel speed for all four
@@ -6,8 +6,72 @@
 //! once, so a kinematic bicycle is the faithful fast model. The first-order lags below
 //! stand in for the controller transient of the older effort controllers; set a time
 //! constant to 0 to get the instant v6 behaviour.
+//!
+//! [`CarModel`] picks the motion model (`[car] model` in the config):
+//! - [`kinematic`] (default): the rear axle never slides; the car turns on radius L/tan δ at
+//!   any speed. Unchanged from earlier versions, bit for bit.
+//! - [`dynamic`]: a single-track (bicycle) model with tyre slip and a friction limit, so a
+//!   car that corners too fast slides wide. Its parameters are [`DynamicParams`].
+//!
+//! This file holds what both share: geometry, limits, the lag, the state and the dispatch.
+
+pub mod dynamic;
+pub mod kinematic;
+
+pub use dynamic::DynamicParams;
 
 use crate::geometry::{OrientedRect, Pose, Vec2};
+use serde::{Deserialize, Serialize};
+
+/// How [`CarState::advance`] moves the car.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum CarModel {
+    /// Kinematic bicycle: no slip (see [`kinematic`]).
+    #[default]
+    Kinematic,
+    /// Single-track model with tyre slip and a grip limit (see [`dynamic`]).
+    Dynamic,
+}
+
+impl CarModel {
+    /// The names `[car] model` accepts.
+    pub const NAMES: [&'static str; 2] = ["kinematic", "dynamic"];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            CarModel::Kinematic => "kinematic",
+            CarModel::Dynamic => "dynamic",
+        }
+    }
+}
+
+impl TryFrom<String> for CarModel {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<CarModel> for String {
+    fn from(m: CarModel) -> String {
+        m.name().to_string()
+    }
+}
+
+impl std::str::FromStr for CarModel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "kinematic" => Ok(CarModel::Kinematic),
+            "dynamic" => Ok(CarModel::Dynamic),
+            _ => Err(format!(
+                "unknown car model {s:?}; expected one of {}",
+                CarModel::NAMES.map(|n| format!("{n:?}")).join(", ")
+            )),
+        }
+    }
+}
 
 /// Car geometry and actuator response. Defaults are the simapp's URDF values (facts §3).
 #[derive(Debug, Clone, PartialEq)]
@@ -36,8 +100,12 @@ pub struct CarParams {
     pub speed_time_constant: f64,
     /// Time constant of the steering response (s). Default 0.05 (a servo slews 30° in ~0.15 s).
     pub steering_time_constant: f64,
-    /// Integration sub-steps per control step. Default 4.
+    /// Integration sub-steps per control step of the kinematic model. Default 4.
     pub substeps: u32,
+    /// The motion model. Default [`CarModel::Kinematic`].
+    pub model: CarModel,
+    /// Mass, inertia and tyres of the dynamic model (unused by the kinematic one).
+    pub dynamics: DynamicParams,
 }
 
 impl Default for CarParams {
@@ -56,6 +124,8 @@ impl Default for CarParams {
             speed_time_constant: 0.1,
             steering_time_constant: 0.05,
             substeps: 4,
+            model: CarModel::Kinematic,
+            dynamics: DynamicParams::default(),
         }
     }
 }
@@ -102,7 +172,7 @@ impl CarParams {
         if self.substeps == 0 || self.substeps > 1000 {
             return Err(format!("substeps must be in 1..=1000, got {}", self.substeps));
         }
-        Ok(())
+        self.dynamics.validate(self.rear_axle_x, self.front_axle_x)
     }
 }
 
@@ -110,10 +180,17 @@ impl CarParams {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CarState {
     pub pose: Pose,
-    /// Actual speed of the rear axle (m/s).
+    /// Actual speed of the rear axle along the car's heading (m/s). The kinematic car's rear
+    /// axle never moves sideways, so this is its whole speed; the dynamic car's can also
+    /// slide ([`CarState::lateral_velocity`]).
     pub speed: f64,
     /// Actual steering angle (radians, positive = left).
     pub steering: f64,
+    /// Sideways velocity of the rear axle (m/s, positive = left, in the car's frame): how
+    /// fast the rear tyres slide. Always 0 in the kinematic model.
+    pub lateral_velocity: f64,
+    /// Yaw rate (rad/s, positive = turning left). The kinematic model reports speed × tan δ / L.
+    pub yaw_rate: f64,
 }
 
 impl CarState {
@@ -121,42 +198,32 @@ impl CarState {
     pub fn at_rest(pose: Pose) -> Self {
         CarState {
             pose,
-            speed: 0.0,
-            steering: 0.0,
+            ..CarState::default()
         }
     }
 
     /// Advances `dt` seconds towards the commanded steering (radians) and speed (m/s),
-    /// which must already be clipped to the car's limits.
+    /// which must already be clipped to the car's limits, with the model `params.model`.
     pub fn advance(&mut self, params: &CarParams, steering_cmd: f64, speed_cmd: f64, dt: f64) {
-        let n = params.substeps.max(1);
-        let h = dt / n as f64;
-        let blend = |tau: f64| if tau > 0.0 { 1.0 - (-h / tau).exp() } else { 1.0 };
-        let a_speed = blend(params.speed_time_constant);
-        let a_steer = blend(params.steering_time_constant);
-        let wheelbase = params.wheelbase();
-        let rear_x = params.rear_axle_x;
-        for _ in 0..n {
-            self.speed += (speed_cmd - self.speed) * a_speed;
-            self.steering += (steering_cmd - self.steering) * a_steer;
-            // Exact arc of the rear axle for this sub-step (constant speed and curvature).
-            let yaw0 = self.pose.yaw;
-            let rear0 = self.pose.to_world(Vec2::new(rear_x, 0.0));
-            let kappa = self.steering.tan() / wheelbase;
-            let ds = self.speed * h;
-            let dyaw = kappa * ds;
-            let rear1 = if dyaw.abs() < 1e-9 {
-                rear0 + Vec2::from_angle(yaw0 + 0.5 * dyaw) * ds
-            } else {
-                let yaw1 = yaw0 + dyaw;
-                rear0 + Vec2::new(yaw1.sin() - yaw0.sin(), yaw0.cos() - yaw1.cos()) * (1.0 / kappa)
-            };
-            let yaw1 = crate::geometry::wrap_angle(yaw0 + dyaw);
-            self.pose = Pose {
-                pos: rear1 - Vec2::from_angle(yaw1) * rear_x,
-                yaw: yaw1,
-            };
+        match params.model {
+            CarModel::Kinematic => kinematic::advance(self, params, steering_cmd, speed_cmd, dt),
+            CarModel::Dynamic => dynamic::advance(self, params, steering_cmd, speed_cmd, dt),
         }
+    }
+
+    /// Ground speed of the rear axle (m/s): `speed` and `lateral_velocity` together.
+    pub fn ground_speed(&self) -> f64 {
+        self.speed.hypot(self.lateral_velocity)
+    }
+}
+
+/// The fraction of the way a first-order lag with time constant `tau` moves towards its
+/// command in `h` seconds (1 when `tau` is 0: instant).
+pub(crate) fn lag_blend(tau: f64, h: f64) -> f64 {
+    if tau > 0.0 {
+        1.0 - (-h / tau).exp()
+    } else {
+        1.0
     }
 }
 
@@ -269,5 +336,54 @@ mod tests {
             ..CarParams::default()
         };
         assert!(bad.validate().unwrap_err().contains("substeps"));
+    }
+
+    /// Drives a fixed 300-step command sequence (steering past the lock both ways, speeds
+    /// from below the minimum to the maximum) and returns the final state.
+    pub(crate) fn fixed_drive(p: &CarParams) -> CarState {
+        let mut c = CarState::at_rest(Pose::new(1.0, 2.0, 0.3));
+        for k in 0..300 {
+            let kf = k as f64;
+            let (steer, speed) = p.clip_command(35.0 * (0.11 * kf).sin(), 0.05 + 2.5 * (1.0 + (0.07 * kf).cos()));
+            c.advance(p, steer, speed, 1.0 / 15.0);
+        }
+        c
+    }
+
+    #[test]
+    fn kinematic_trajectory_bits_are_frozen() {
+        // Recorded with the kinematic model before the dynamic model was added: the default
+        // car must move exactly as it did, bit for bit.
+        let c = fixed_drive(&CarParams::default());
+        let bits = [c.pose.pos.x, c.pose.pos.y, c.pose.yaw, c.speed, c.steering].map(f64::to_bits);
+        assert_eq!(
+            bits,
+            [
+                0x3fbefd44b0b47d2e,
+                0x40035eec30803d32,
+                0xbff701c000a62364,
+                0x3ff7fd78e48654ec,
+                0x3fe0c0c6b7efa99c
+            ],
+            "{c:?}"
+        );
+        assert_eq!(c.lateral_velocity, 0.0);
+        assert!((c.yaw_rate - c.speed * c.steering.tan() / CarParams::default().wheelbase()).abs() < 1e-12);
+        // The dynamic car on the same commands goes elsewhere.
+        let d = fixed_drive(&CarParams {
+            model: CarModel::Dynamic,
+            ..CarParams::default()
+        });
+        assert!(d.pose.pos.dist(c.pose.pos) > 0.05, "{d:?}");
+    }
+
+    #[test]
+    fn model_names() {
+        for name in CarModel::NAMES {
+            assert_eq!(name.parse::<CarModel>().unwrap().name(), name);
+        }
+        let e = "drift".parse::<CarModel>().unwrap_err();
+        assert!(e.contains("drift") && e.contains("\"kinematic\", \"dynamic\""), "{e}");
+        assert_eq!(CarModel::default(), CarModel::Kinematic);
     }
 }
