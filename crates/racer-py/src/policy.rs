@@ -25,6 +25,23 @@ impl Policy {
     fn new(checkpoint: PathBuf) -> PyResult<Self> {
         let loaded = LoadedPolicy::load(&checkpoint, Some(DeviceChoice::Cpu))
             .map_err(|e| PyRuntimeError::new_err(format!("{}: {e}", checkpoint.display())))?;
+        if loaded.policy.frame_stack() > 1 {
+            return Err(value_error(format!(
+                "{}: a frame-stacking policy (policy.frame_stack = {}) needs the frames before each \
+                 observation; Policy.actor_output takes independent observations. Evaluate it with \
+                 racer eval or racer.Trainer.evaluate",
+                checkpoint.display(),
+                loaded.policy.frame_stack()
+            )));
+        }
+        if let Some(h) = loaded.policy.recurrent_dim() {
+            return Err(value_error(format!(
+                "{}: a recurrent policy (policy.gru_hidden = {h}) needs its memory of the episode; \
+                 Policy.actor_output takes independent observations. Evaluate it with racer eval or \
+                 racer.Trainer.evaluate",
+                checkpoint.display()
+            )));
+        }
         Ok(Policy { loaded })
     }
 

@@ -7,7 +7,7 @@ use racer_sim::vector::{ActionSpec, ObsDtype, ObsSpec};
 use tch::{nn, Kind, Tensor};
 
 use crate::adam::Adam;
-use crate::policy::{ObsTensors, Policy, PolicyConfig, Precision};
+use crate::policy::{ObsTensors, Policy, PolicyConfig};
 use crate::ppo::{clipped_surrogate_loss, value_loss};
 use crate::RlError;
 
@@ -66,10 +66,11 @@ fn time_ms(reps: usize, mut f: impl FnMut()) -> f64 {
 
 /// Times the paper's network at `h × w` on `device`: forward at batch 1 and `batch_n`, and one
 /// PPO minibatch step (forward, losses, backward, grad clip, Adam) at `minibatch`, in fp32 or
-/// bf16 mixed precision.
+/// bf16 mixed precision and the conv layout of `config` (its layer sizes are the paper's
+/// whatever `config` says, so the FLOP count holds).
 pub fn bench_learner(
     device: tch::Device,
-    precision: Precision,
+    config: &PolicyConfig,
     h: usize,
     w: usize,
     batch_n: usize,
@@ -83,7 +84,8 @@ pub fn bench_learner(
         &spec,
         &ActionSpec::Discrete { n: 5 },
         &PolicyConfig {
-            precision,
+            precision: config.precision,
+            conv_layout: config.conv_layout,
             ..PolicyConfig::default()
         },
     )?;

@@ -43,11 +43,16 @@ pub fn evaluate(
     let mut obs = env.reset(seed).clone();
     let kind = policy.action_kind();
     let mut finished = Vec::new();
+    let mut done = vec![false; n];
     let max_steps = 10_000_000usize;
     let mut steps = 0;
     while finished.len() < episodes && steps < max_steps {
         act(policy, &obs, device, deterministic, &mut rng, &mut buf);
         let step = env.step(buf.actions(kind))?;
+        done.iter_mut()
+            .zip(step.terminated.iter().zip(step.truncated.iter()))
+            .for_each(|(d, (&te, &tr))| *d = te || tr);
+        buf.episode_starts(&done);
         for e in &step.finished {
             if counts[e.env_index] < target && finished.len() < episodes {
                 counts[e.env_index] += 1;

@@ -8,9 +8,12 @@
 //!
 //! - [`policy`]: the paper's stereo-CNN + LiDAR encoder (or an MLP for vector observations)
 //!   and separate actor/critic heads, built from a `tch::nn::Path` so layer names are the
-//!   checkpoint keys.
+//!   checkpoint keys; optionally a GRU (`gru_hidden`) and a frame stack (`frame_stack`).
+//! - [`frames`]: frame stacks gathered by index, from a ring when acting and from the
+//!   rollout's single frames when training.
 //! - [`checkpoint`]: safetensors weights + a JSON description, resume and warm-start.
-//! - [`envs`]: CartPole-v1 (gymnasium's dynamics) and a 1-D continuous task, for smoke tests.
+//! - [`envs`]: CartPole-v1 (gymnasium's dynamics), a 1-D continuous task and a cue-recall
+//!   memory task, for smoke tests.
 //!
 //! libtorch comes from `scripts/setup-libtorch.sh` (see `.cargo/config.toml`).
 
@@ -23,6 +26,7 @@ pub mod error;
 pub mod eval;
 pub mod fault;
 pub mod files;
+pub mod frames;
 pub mod gae;
 pub mod metrics;
 pub mod policy;

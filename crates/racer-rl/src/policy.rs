@@ -95,6 +95,40 @@ pub struct PolicyConfig {
     /// see [`Precision::Auto`]), `fp32`, or `bf16` mixed precision (fp32 master weights cast
     /// to bf16 inside forward; outputs and losses in fp32).
     pub precision: Precision,
+    /// Memory layout of the camera convolutions: `channels_last` (default) or `plain`.
+    pub conv_layout: ConvLayout,
+    /// Width of a GRU between the encoder and the heads: a recurrent policy (0, the default,
+    /// is the paper's feed-forward one). It sees the episode so far, not one frame: how fast a
+    /// bot moves, which way it turns. Trained with sequence minibatches
+    /// ([`crate::ppo::PpoConfig`]; see [`Policy::forward_sequence`]).
+    pub gru_hidden: i64,
+    /// Frames the policy sees at once: the current observation and the `frame_stack − 1`
+    /// before it in the episode (1, the default, is the paper's single frame). Each camera
+    /// eye's CNN and the LiDAR's Conv1d take the frames as input channels, oldest first; an
+    /// episode's first frame stands in for the frames before it (gymnasium's
+    /// `FrameStackObservation` padding). The env is unchanged: the rollout keeps each frame
+    /// once and the stacks are gathered by index (see [`crate::ppo::ActBuffers`]).
+    pub frame_stack: usize,
+}
+
+/// Most frames a policy may stack.
+pub const MAX_FRAME_STACK: usize = 16;
+
+/// Memory layout the camera convolutions run in. The parameters are stored plain either way,
+/// so a checkpoint loads under both; the outputs agree up to float summation order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConvLayout {
+    /// NHWC: oneDNN then picks its channels-last kernels, much faster on CPU for this network,
+    /// above all the weight gradient of the one-channel 8×8 / stride-4 first conv (PyTorch on
+    /// the same libtorch, one thread, minibatch 256: 300 ms → 42 ms per call). One PPO
+    /// minibatch step of the paper's network: 790–800 ms plain → 457–472 ms on the 2-core
+    /// AMD EPYC CI-class machine (`racer bench-learn`, README "Benchmarks"). Used for
+    /// batches of [`CHANNELS_LAST_MIN_BATCH`] rows and more; acting's small batches run plain.
+    #[default]
+    ChannelsLast,
+    /// NCHW, libtorch's default (what racer ran before channels-last).
+    Plain,
 }
 
 /// Forward-pass precision.
@@ -153,6 +187,9 @@ impl Default for PolicyConfig {
             head_hidden: vec![128],
             log_std_init: -0.5,
             precision: Precision::Auto,
+            conv_layout: ConvLayout::ChannelsLast,
+            gru_hidden: 0,
+            frame_stack: 1,
         }
     }
 }
@@ -186,6 +223,13 @@ impl ObsTensors {
     /// Number of rows.
     pub fn len(&self) -> i64 {
         self.f32.size()[0]
+    }
+    /// Each row repeated `k` times along the row: a frame stack of an episode's first frame.
+    pub fn repeat_frames(&self, k: i64) -> Self {
+        ObsTensors {
+            f32: self.f32.repeat([1, k]),
+            u8: self.u8.repeat([1, k]),
+        }
     }
     /// True when there are no rows.
     pub fn is_empty(&self) -> bool {
@@ -229,13 +273,17 @@ struct Conv {
     bs: Option<Tensor>,
     stride: i64,
     two_d: bool,
+    /// 2-D only: run the convolution channels-last ([`ConvLayout`]).
+    channels_last: bool,
 }
 
 impl Conv {
     fn forward(&self, x: &Tensor, k: Option<Kind>) -> Tensor {
         let (w, b) = cast(&self.ws, self.bs.as_ref(), k);
         let s = self.stride;
-        if self.two_d {
+        if self.two_d && self.channels_last && x.size()[0] >= CHANNELS_LAST_MIN_BATCH {
+            channels_last(x).conv2d(&channels_last(&w), b.as_ref(), [s, s], [0, 0], [1, 1], 1)
+        } else if self.two_d {
             x.conv2d(&w, b.as_ref(), [s, s], [0, 0], [1, 1], 1)
         } else {
             x.conv1d(&w, b.as_ref(), [s], [0], [1], 1)
@@ -243,7 +291,23 @@ impl Conv {
     }
 }
 
-fn conv2d(p: nn::Path, i: i64, c: &ConvSpec) -> Conv {
+/// Smallest batch the channels-last layout is used for. Below it the layout changes cost more
+/// than they save: acting at batch 8 took 7.3 ms channels-last against 5.4 ms plain (batch
+/// 1: 2.4 against 1.6 ms) on the 2-core AVX2 machine, where the 256-row minibatch step gains
+/// 1.5×. The two layouts agree to float rounding (`conv_layouts_agree`).
+const CHANNELS_LAST_MIN_BATCH: i64 = 32;
+
+/// The same `[N, C, H, W]` tensor laid out channels-last (NHWC strides); a no-op for one that
+/// already is. tch has no memory-format API, so this is the permute → contiguous → permute
+/// that `Tensor.to(memory_format=torch.channels_last)` amounts to.
+///
+/// Autograd flows through the permutes, so parameters keep their plain layout and
+/// checkpoints do not depend on the layout. See [`ConvLayout`] for why.
+fn channels_last(x: &Tensor) -> Tensor {
+    x.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
+}
+
+fn conv2d(p: nn::Path, i: i64, c: &ConvSpec, layout: ConvLayout) -> Conv {
     let mut conv = nn::conv2d(p, i, c.out_channels, c.kernel, conv_cfg(c));
     tch::no_grad(|| conv.ws.init(ortho(2f64.sqrt())));
     Conv {
@@ -251,6 +315,7 @@ fn conv2d(p: nn::Path, i: i64, c: &ConvSpec) -> Conv {
         bs: conv.bs,
         stride: c.stride,
         two_d: true,
+        channels_last: layout == ConvLayout::ChannelsLast,
     }
 }
 
@@ -262,6 +327,7 @@ fn conv1d(p: nn::Path, i: i64, c: &ConvSpec) -> Conv {
         bs: conv.bs,
         stride: c.stride,
         two_d: false,
+        channels_last: false,
     }
 }
 
@@ -285,9 +351,11 @@ fn to_compute(x: Tensor, k: Option<Kind>) -> Tensor {
     }
 }
 
-/// Slice of one part out of a batch row buffer: `[B, len]`.
-fn part_slice(buf: &Tensor, part: &ObsPart) -> Tensor {
-    buf.narrow(1, part.offset as i64, part.len() as i64)
+/// One part of every frame of a stacked batch `[B, frames · row_len]`: `[B, frames, len]`.
+fn part_frames(buf: &Tensor, part: &ObsPart, frames: i64) -> Tensor {
+    let b = buf.size()[0];
+    buf.view([b, frames, -1])
+        .narrow(2, part.offset as i64, part.len() as i64)
 }
 
 #[derive(Debug)]
@@ -299,8 +367,13 @@ struct CameraCnn {
 impl CameraCnn {
     fn new(p: nn::Path, in_ch: i64, cfg: &PolicyConfig) -> Self {
         CameraCnn {
-            conv1: conv2d(&p / "conv1", in_ch, &cfg.camera_conv1),
-            conv2: conv2d(&p / "conv2", cfg.camera_conv1.out_channels, &cfg.camera_conv2),
+            conv1: conv2d(&p / "conv1", in_ch, &cfg.camera_conv1, cfg.conv_layout),
+            conv2: conv2d(
+                &p / "conv2",
+                cfg.camera_conv1.out_channels,
+                &cfg.camera_conv2,
+                cfg.conv_layout,
+            ),
         }
     }
     fn forward(&self, x: &Tensor, k: Option<Kind>) -> Tensor {
@@ -312,6 +385,7 @@ impl CameraCnn {
 #[derive(Debug)]
 struct CameraBranch {
     part: ObsPart,
+    frames: i64,
     eyes: Vec<CameraCnn>,
     fuse: Conv,
     proj: nn::Linear,
@@ -341,19 +415,21 @@ impl CameraBranch {
             )));
         }
         let flat = cfg.camera_fuse_conv.out_channels * oh * ow;
+        let frames = cfg.frame_stack as i64;
         let eyes: Vec<CameraCnn> = if stereo {
             vec![
-                CameraCnn::new(&p / "left", 1, cfg),
-                CameraCnn::new(&p / "right", 1, cfg),
+                CameraCnn::new(&p / "left", frames, cfg),
+                CameraCnn::new(&p / "right", frames, cfg),
             ]
         } else {
-            vec![CameraCnn::new(&p / "rgb", 3, cfg)]
+            vec![CameraCnn::new(&p / "rgb", 3 * frames, cfg)]
         };
         let fuse_in = cfg.camera_conv2.out_channels * eyes.len() as i64;
-        let fuse = conv2d(&p / "fuse", fuse_in, &cfg.camera_fuse_conv);
+        let fuse = conv2d(&p / "fuse", fuse_in, &cfg.camera_fuse_conv, cfg.conv_layout);
         let proj = linear(&p / "proj", flat, cfg.camera_latent, 2f64.sqrt());
         Ok(CameraBranch {
             part: part.clone(),
+            frames,
             eyes,
             fuse,
             proj,
@@ -364,17 +440,22 @@ impl CameraBranch {
     fn forward(&self, u8_buf: &Tensor, k: Option<Kind>) -> Tensor {
         let b = u8_buf.size()[0];
         let [c, h, w] = self.shape;
-        // The paper's pitfall: scale 0–255 to [0, 1] before the CNN.
+        let f = self.frames;
+        // The paper's pitfall: scale 0–255 to [0, 1] before the CNN. `[B, frames, c, h, w]`.
         let img = to_compute(
-            part_slice(u8_buf, &self.part).view([b, c, h, w]).to_kind(Kind::Float) / 255.0,
+            part_frames(u8_buf, &self.part, f)
+                .reshape([b, f, c, h, w])
+                .to_kind(Kind::Float)
+                / 255.0,
             k,
         );
+        // Each eye sees its own frames as channels; the RGB CNN frames × colours.
         let maps: Vec<Tensor> = if self.eyes.len() == 2 {
             (0..2)
-                .map(|e| self.eyes[e as usize].forward(&img.narrow(1, e, 1), k))
+                .map(|e| self.eyes[e as usize].forward(&img.select(2, e), k))
                 .collect()
         } else {
-            vec![self.eyes[0].forward(&img, k)]
+            vec![self.eyes[0].forward(&img.view([b, f * c, h, w]), k)]
         };
         let x = if maps.len() == 1 {
             maps.into_iter().next().unwrap_or_else(|| img.shallow_clone())
@@ -388,6 +469,7 @@ impl CameraBranch {
 #[derive(Debug)]
 struct LidarBranch {
     part: ObsPart,
+    frames: i64,
     conv1: Conv,
     conv2: Conv,
     proj: nn::Linear,
@@ -412,13 +494,15 @@ impl LidarBranch {
         let c2 = &cfg.lidar_conv2;
         Ok(LidarBranch {
             part: part.clone(),
-            conv1: conv1d(&p / "conv1", 1, c1),
+            frames: cfg.frame_stack as i64,
+            conv1: conv1d(&p / "conv1", cfg.frame_stack as i64, c1),
             conv2: conv1d(&p / "conv2", c1.out_channels, c2),
             proj: linear(&p / "proj", c2.out_channels * out, cfg.lidar_latent, 2f64.sqrt()),
         })
     }
     fn forward(&self, f32_buf: &Tensor, k: Option<Kind>) -> Tensor {
-        let x = to_compute(part_slice(f32_buf, &self.part).unsqueeze(1), k);
+        // `[B, frames, beams]`: the frames are the Conv1d's input channels.
+        let x = to_compute(part_frames(f32_buf, &self.part, self.frames), k);
         let x = self.conv2.forward(&self.conv1.forward(&x, k).relu(), k).relu();
         lin(&x.flatten(1, -1), &self.proj, k).relu()
     }
@@ -473,7 +557,7 @@ impl Encoder {
                 u.name
             )));
         }
-        let mut dim = spec.f32_len as i64;
+        let mut dim = (spec.f32_len * cfg.frame_stack) as i64;
         let mut layers = Vec::new();
         let mlp = &p / "mlp";
         for (k, &h) in cfg.mlp_hidden.iter().enumerate() {
@@ -543,6 +627,10 @@ impl Head {
         // Distribution parameters and values are always fp32.
         lin(&x, &self.out, k).to_kind(Kind::Float)
     }
+
+    fn device(&self) -> tch::Device {
+        self.out.ws.device()
+    }
 }
 
 /// The action distribution's family.
@@ -554,10 +642,46 @@ pub enum ActionKind {
     Continuous(i64),
 }
 
+/// A GRU cell (`torch.nn.GRUCell` gate layout: reset, update, new), weights orthogonal and
+/// biases 0 as CleanRL's recurrent PPO initialises its LSTM. Variables
+/// `memory.weight_ih` `[3H, in]`, `memory.weight_hh` `[3H, H]`, `memory.bias_ih`,
+/// `memory.bias_hh` `[3H]`: PyTorch's names, so a checkpoint maps onto `nn.GRUCell`.
+#[derive(Debug)]
+struct Gru {
+    w_ih: Tensor,
+    w_hh: Tensor,
+    b_ih: Tensor,
+    b_hh: Tensor,
+    hidden: i64,
+}
+
+impl Gru {
+    fn new(p: nn::Path, input: i64, hidden: i64) -> Self {
+        let w_ih = p.var("weight_ih", &[3 * hidden, input], ortho(1.0));
+        let w_hh = p.var("weight_hh", &[3 * hidden, hidden], ortho(1.0));
+        Gru {
+            w_ih,
+            w_hh,
+            b_ih: p.var("bias_ih", &[3 * hidden], nn::Init::Const(0.0)),
+            b_hh: p.var("bias_hh", &[3 * hidden], nn::Init::Const(0.0)),
+            hidden,
+        }
+    }
+
+    /// One step: `x` `[E, in]`, `h` `[E, H]` → the next `h`.
+    fn step(&self, x: &Tensor, h: &Tensor) -> Tensor {
+        x.gru_cell(h, &self.w_ih, &self.w_hh, Some(&self.b_ih), Some(&self.b_hh))
+    }
+}
+
 /// The actor-critic network. Build with [`Policy::new`] on a `VarStore`'s root path.
 #[derive(Debug)]
 pub struct Policy {
     encoder: Encoder,
+    memory: Option<Gru>,
+    frame_stack: usize,
+    /// One frame's row widths (f32, u8), to tell a single frame from a stack.
+    frame_row: (i64, i64),
     actor: Head,
     critic: Head,
     log_std: Option<Tensor>,
@@ -590,12 +714,32 @@ impl Policy {
         {
             return Err(RlError::Config("layer widths must be positive".into()));
         }
-        let (encoder, latent_dim) = Encoder::new(p / "encoder", obs, cfg)?;
-        if latent_dim <= 0 {
+        if !(1..=MAX_FRAME_STACK).contains(&cfg.frame_stack) {
+            return Err(RlError::Config(format!(
+                "policy.frame_stack must be in 1..={MAX_FRAME_STACK}, got {}",
+                cfg.frame_stack
+            )));
+        }
+        if cfg.gru_hidden < 0 {
+            return Err(RlError::Config(format!(
+                "policy.gru_hidden must be 0 (feed-forward) or a positive width, got {}",
+                cfg.gru_hidden
+            )));
+        }
+        let (encoder, encoder_dim) = Encoder::new(p / "encoder", obs, cfg)?;
+        if encoder_dim <= 0 {
             return Err(RlError::UnsupportedObservation(
                 "the observation has no elements".into(),
             ));
         }
+        let (memory, latent_dim) = if cfg.gru_hidden > 0 {
+            (
+                Some(Gru::new(p / "memory", encoder_dim, cfg.gru_hidden)),
+                cfg.gru_hidden,
+            )
+        } else {
+            (None, encoder_dim)
+        };
         let (out_dim, log_std) = match kind {
             ActionKind::Discrete(n) => (n, None),
             ActionKind::Continuous(d) => (
@@ -605,6 +749,9 @@ impl Policy {
         };
         Ok(Policy {
             encoder,
+            memory,
+            frame_stack: cfg.frame_stack,
+            frame_row: (obs.f32_len as i64, obs.u8_len as i64),
             actor: Head::new(p / "actor", latent_dim, &cfg.head_hidden, out_dim, 0.01),
             critic: Head::new(p / "critic", latent_dim, &cfg.head_hidden, 1, 1.0),
             log_std,
@@ -635,19 +782,93 @@ impl Policy {
         self.log_std.as_ref()
     }
 
-    /// Distribution parameters and values for a batch.
-    pub fn forward(&self, obs: &ObsTensors) -> PolicyOutput {
-        let z = self.encoder.forward(obs, self.compute);
-        PolicyOutput {
-            dist: self.actor.forward(&z, self.compute),
-            value: self.critic.forward(&z, self.compute).squeeze_dim(-1),
+    /// Width of the recurrent state when the policy is recurrent (`gru_hidden`).
+    pub fn recurrent_dim(&self) -> Option<i64> {
+        self.memory.as_ref().map(|m| m.hidden)
+    }
+
+    /// Frames per observation the network takes ([`PolicyConfig::frame_stack`]).
+    pub fn frame_stack(&self) -> usize {
+        self.frame_stack
+    }
+
+    /// The encoder's latent for `obs`, rows of a stack of `frame_stack` frames; rows of one
+    /// frame are stacked as an episode's first frame is (repeated).
+    fn encode(&self, obs: &ObsTensors) -> Tensor {
+        let single = obs.f32.size()[1] == self.frame_row.0 && obs.u8.size()[1] == self.frame_row.1;
+        if self.frame_stack > 1 && single {
+            self.encoder
+                .forward(&obs.repeat_frames(self.frame_stack as i64), self.compute)
+        } else {
+            self.encoder.forward(obs, self.compute)
         }
     }
 
-    /// State values `[B]`.
+    /// Distribution parameters and values for a batch of independent observations (rows of
+    /// one frame, or of `frame_stack` frames oldest first). A recurrent policy sees each as
+    /// the first of its episode (a zero state): use [`Policy::forward_sequence`] to give it
+    /// its memory.
+    pub fn forward(&self, obs: &ObsTensors) -> PolicyOutput {
+        match self.recurrent_dim() {
+            None => self.heads(&self.encode(obs)),
+            Some(h) => {
+                let state = Tensor::zeros([obs.len(), h], (Kind::Float, self.device()));
+                let starts = Tensor::ones([obs.len()], (Kind::Float, self.device()));
+                self.forward_sequence(obs, &state, &starts, 1).0
+            }
+        }
+    }
+
+    /// Outputs for `steps` consecutive steps of `E` envs, rows time-major (`t·E + e`), from
+    /// the recurrent state `state` `[E, gru_hidden]` before the first step, and the state
+    /// after the last. `starts` `[steps·E]` is 1.0 where a row begins an episode: the state
+    /// is zeroed there first. The encoder (almost all of the compute) runs once over all
+    /// rows; only the GRU steps through time. A feed-forward policy ignores `state` and
+    /// `starts` and gives `state` back.
+    pub fn forward_sequence(
+        &self,
+        obs: &ObsTensors,
+        state: &Tensor,
+        starts: &Tensor,
+        steps: i64,
+    ) -> (PolicyOutput, Tensor) {
+        let z = self.encode(obs);
+        let Some(gru) = &self.memory else {
+            return (self.heads(&z), state.shallow_clone());
+        };
+        let envs = obs.len() / steps.max(1);
+        let z = z.to_kind(Kind::Float).view([steps, envs, -1]);
+        let keep = (starts.to_kind(Kind::Float) * -1.0 + 1.0).view([steps, envs, 1]);
+        let mut h = state.shallow_clone();
+        let mut outs = Vec::with_capacity(steps as usize);
+        for t in 0..steps {
+            h = gru.step(&z.get(t), &(h * keep.get(t)));
+            outs.push(h.shallow_clone());
+        }
+        let out = self.heads(&to_compute(Tensor::cat(&outs, 0), self.compute));
+        (out, h)
+    }
+
+    fn heads(&self, z: &Tensor) -> PolicyOutput {
+        PolicyOutput {
+            dist: self.actor.forward(z, self.compute),
+            value: self.critic.forward(z, self.compute).squeeze_dim(-1),
+        }
+    }
+
+    fn device(&self) -> tch::Device {
+        self.actor.device()
+    }
+
+    /// State values `[B]` of independent observations (see [`Policy::forward`]).
     pub fn value(&self, obs: &ObsTensors) -> Tensor {
-        let z = self.encoder.forward(obs, self.compute);
-        self.critic.forward(&z, self.compute).squeeze_dim(-1)
+        match self.memory {
+            None => {
+                let z = self.encode(obs);
+                self.critic.forward(&z, self.compute).squeeze_dim(-1)
+            }
+            Some(_) => self.forward(obs).value,
+        }
     }
 
     /// Log-probabilities `[B]` of `actions` (i64 `[B]` or f32 `[B, dim]`), entropies `[B]`
@@ -774,6 +995,67 @@ mod tests {
                 .double_value(&[]),
             0.0
         );
+    }
+
+    /// Channels-last and plain convolutions are the same function of the same parameters:
+    /// outputs and every gradient agree to float summation order (relative 1e-4; seen: at most
+    /// 2.3e-6 over seeds 1–5 and 7), on the stereo pair and on the RGB branch. Seeded: with
+    /// unlucky weights a ReLU input within rounding of 0 flips and moves one bias gradient
+    /// by more (once 7e-3, unseeded).
+    #[test]
+    fn conv_layouts_agree() {
+        for (stereo, front) in [(true, false), (false, true)] {
+            let spec = deepracer_spec(stereo, front, true);
+            let build = |layout| {
+                let vs = nn::VarStore::new(tch::Device::Cpu);
+                let cfg = PolicyConfig {
+                    conv_layout: layout,
+                    precision: Precision::Fp32,
+                    ..PolicyConfig::default()
+                };
+                let pol = Policy::new(&vs.root(), &spec, &ActionSpec::Discrete { n: 5 }, &cfg).unwrap();
+                (vs, pol)
+            };
+            tch::manual_seed(7);
+            let (vs_cl, cl) = build(ConvLayout::ChannelsLast);
+            let (mut vs_plain, plain) = build(ConvLayout::Plain);
+            vs_plain.copy(&vs_cl).unwrap();
+            let obs = ObsTensors {
+                f32: Tensor::rand([CHANNELS_LAST_MIN_BATCH, 64], (Kind::Float, tch::Device::Cpu)),
+                u8: Tensor::randint(
+                    256,
+                    [CHANNELS_LAST_MIN_BATCH, spec.u8_len as i64],
+                    (Kind::Uint8, tch::Device::Cpu),
+                ),
+            };
+            let rel = |a: &Tensor, b: &Tensor| {
+                let scale = b.abs().max().double_value(&[]).max(1e-12);
+                (a - b).abs().max().double_value(&[]) / scale
+            };
+            let (o_cl, o_plain) = (cl.forward(&obs), plain.forward(&obs));
+            assert!(rel(&o_cl.dist, &o_plain.dist) < 1e-4);
+            assert!(rel(&o_cl.value, &o_plain.value) < 1e-4);
+            // A loss that reaches every parameter: the value plus the log-softmax of action 1.
+            let loss = |o: PolicyOutput| {
+                o.value.sum(Kind::Float) + o.dist.log_softmax(-1, Kind::Float).select(1, 1).sum(Kind::Float)
+            };
+            loss(o_cl).backward();
+            loss(o_plain).backward();
+            let (g_cl, g_plain) = (vs_cl.variables(), vs_plain.variables());
+            let mut checked = 0;
+            for (name, p) in &g_cl {
+                let (a, b) = (p.grad(), g_plain[name].grad());
+                assert!(a.defined() && b.defined(), "{name} has no gradient");
+                assert!(
+                    b.abs().max().double_value(&[]) > 0.0,
+                    "{name}: zero gradient tests nothing"
+                );
+                let r = rel(&a, &b);
+                assert!(r < 1e-4, "{name}: layouts differ by {r:e}");
+                checked += 1;
+            }
+            assert_eq!(checked, g_plain.len());
+        }
     }
 
     #[test]

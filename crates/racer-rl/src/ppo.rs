@@ -312,8 +312,9 @@ impl IterationStats {
     }
 }
 
-/// Reusable per-step action outputs for N envs (no per-step allocation on the Rust side).
-#[derive(Debug, Default, Clone)]
+/// Reusable per-step action outputs for N envs (no per-step allocation on the Rust side), and
+/// a recurrent policy's memory of each env's episode so far.
+#[derive(Debug, Default)]
 pub struct ActBuffers {
     pub discrete: Vec<i64>,
     /// `num_envs × dim`, unclipped samples (the env clips).
@@ -321,9 +322,42 @@ pub struct ActBuffers {
     pub log_probs: Vec<f32>,
     pub values: Vec<f32>,
     logits: Vec<f32>,
+    /// `[num_envs, gru_hidden]` on the policy's device: the GRU state each env's next act
+    /// starts from. `None` (or another env count) means every env starts an episode.
+    memory: Option<Tensor>,
+    /// A frame-stacking policy's last frames per env.
+    frames: crate::frames::Frames,
 }
 
 impl ActBuffers {
+    /// Tells a recurrent policy which envs begin a new episode at their next act (`done[i]`:
+    /// env i's episode ended at the step just taken, and the env has reset): their memory is
+    /// cleared. Call it after every env step; a feed-forward policy has nothing to clear.
+    pub fn episode_starts(&mut self, done: &[bool]) {
+        self.frames.episode_starts(done);
+        if let Some(m) = &self.memory {
+            if done.iter().any(|&d| d) && m.size()[0] == done.len() as i64 {
+                let keep: Vec<f32> = done.iter().map(|&d| if d { 0.0 } else { 1.0 }).collect();
+                let keep = Tensor::from_slice(&keep).to_device(m.device()).unsqueeze(-1);
+                self.memory = Some(m * keep);
+            }
+        }
+    }
+
+    /// Forgets every env's memory and frames (all envs start new episodes).
+    pub fn clear_memory(&mut self) {
+        self.memory = None;
+        self.frames.clear();
+    }
+
+    /// The recurrent state `[n, hidden]` the next act starts from (zeros when there is none).
+    pub fn memory(&self, n: usize, hidden: i64, device: tch::Device) -> Tensor {
+        match &self.memory {
+            Some(m) if m.size() == [n as i64, hidden] => m.shallow_clone(),
+            _ => Tensor::zeros([n as i64, hidden], (Kind::Float, device)),
+        }
+    }
+
     /// The actions as the env interface takes them.
     pub fn actions(&self, kind: ActionKind) -> Actions<'_> {
         match kind {
@@ -334,7 +368,9 @@ impl ActBuffers {
 }
 
 /// Batched acting: one no-grad forward for all envs, then sampling (or argmax / mean when
-/// `deterministic`) with `rng`, which keeps runs reproducible and resumable.
+/// `deterministic`) with `rng`, which keeps runs reproducible and resumable. A recurrent
+/// policy steps its memory in `out`; the caller reports episode ends with
+/// [`ActBuffers::episode_starts`].
 pub fn act(
     policy: &Policy,
     obs: &ObsBatch,
@@ -345,8 +381,19 @@ pub fn act(
 ) {
     let n = obs.num_envs;
     let (dist, values) = tch::no_grad(|| {
-        let t = ObsTensors::from_batch(obs, device);
-        let o = policy.forward(&t);
+        let t = out
+            .frames
+            .push(policy.frame_stack(), ObsTensors::from_batch(obs, device));
+        let o = match policy.recurrent_dim() {
+            None => policy.forward(&t),
+            Some(h) => {
+                let state = out.memory(n, h, device);
+                let starts = Tensor::zeros([n as i64], (Kind::Float, device));
+                let (o, next) = policy.forward_sequence(&t, &state, &starts, 1);
+                out.memory = Some(next);
+                o
+            }
+        };
         let dist = match policy.action_kind() {
             ActionKind::Discrete(_) => o.dist.log_softmax(-1, Kind::Float),
             ActionKind::Continuous(_) => o.dist,
@@ -498,6 +545,10 @@ impl EpisodeWindow {
 /// One iteration's rollout, between collection and GAE.
 struct Rollout {
     buffer: RolloutBuffer,
+    /// A recurrent policy's memory before the first step.
+    initial_memory: Option<Tensor>,
+    /// A frame-stacking policy's `k − 1` frames before the first step, `[N, (k − 1) · len]`.
+    frames_before: Option<ObsTensors>,
     /// V(s_T) of the observation after the last step, per env (the tail bootstrap).
     last_values: Vec<f32>,
     /// Episodes that ended during the rollout.
@@ -595,9 +646,11 @@ impl Trainer {
         self.config.ppo = ppo;
     }
 
-    /// Forgets the env's current observation, so the next iteration resets the env.
+    /// Forgets the env's current observation (and a recurrent policy's memory of it), so the
+    /// next iteration resets the env.
     pub fn reset_rollout_state(&mut self) {
         self.next_obs = None;
+        self.act_buf.clear_memory();
     }
 
     /// Acts for a batch of observations with the trainer's RNG (see [`act`]).
@@ -619,6 +672,17 @@ impl Trainer {
         self.check_env(env)?;
         let cfg = self.config.ppo.clone();
         cfg.validate(env.num_envs())?;
+        if let Some(hidden) = self.policy.recurrent_dim() {
+            let steps = cfg.rollout_steps / env.num_envs();
+            if !cfg.minibatch_size.is_multiple_of(steps) {
+                return Err(RlError::Config(format!(
+                    "ppo.minibatch_size = {}: with a recurrent policy (policy.gru_hidden = {hidden}) a \
+                     minibatch is whole env sequences, so it must be a multiple of rollout_steps / \
+                     num_envs = {steps}",
+                    cfg.minibatch_size
+                )));
+            }
+        }
 
         // Anneal the learning rate (CleanRL: frac = 1 − (iteration − 1)/num_iterations).
         if cfg.anneal_lr {
@@ -706,21 +770,32 @@ impl Trainer {
         }
         let mut next_obs = match self.next_obs.take() {
             Some(o) if o.num_envs == num_envs => o,
-            _ => env
-                .reset(self.config.seed.wrapping_add(self.iteration.wrapping_mul(1_000_003)))
-                .clone(),
+            _ => {
+                self.act_buf.clear_memory();
+                env.reset(self.config.seed.wrapping_add(self.iteration.wrapping_mul(1_000_003)))
+                    .clone()
+            }
         };
         let mut buffer = self
             .buffer
             .take()
             .unwrap_or_else(|| RolloutBuffer::new(num_steps, num_envs, &self.obs_spec, &self.action_spec));
         let mut act_buf = std::mem::take(&mut self.act_buf);
+        let recurrent = self.policy.recurrent_dim();
+        let initial_memory = recurrent.map(|h| act_buf.memory(num_envs, h, self.device).copy());
+        let mut dones = vec![false; num_envs];
+        let frame_stack = self.policy.frame_stack();
+        let mut frames_before = None;
+        let all_rows: Vec<i64> = (0..num_envs as i64).collect();
         let mut episodes = 0;
         let kind = self.policy.action_kind();
         let mut trunc_rows: Vec<usize> = Vec::new();
         for t in 0..num_steps {
             buffer.store_obs(t, &next_obs);
             act(&self.policy, &next_obs, self.device, false, &mut self.rng, &mut act_buf);
+            if t == 0 && frame_stack > 1 {
+                frames_before = act_buf.frames.before_newest();
+            }
             buffer.store_policy(
                 t,
                 &act_buf.discrete,
@@ -752,12 +827,23 @@ impl Trainer {
                 for (j, &i) in trunc_rows.iter().enumerate() {
                     fin.copy_row_from(j, &step.final_obs, i);
                 }
-                let v = tch::no_grad(|| self.policy.value(&ObsTensors::from_batch(&fin, self.device)));
-                let v = Vec::<f32>::try_from(v.to_device(tch::Device::Cpu))?;
+                // A recurrent critic judges the final observation with the env's memory.
+                let memory = recurrent.map(|h| {
+                    let rows: Vec<i64> = trunc_rows.iter().map(|&i| i as i64).collect();
+                    let rows = Tensor::from_slice(&rows).to_device(self.device);
+                    act_buf.memory(num_envs, h, self.device).index_select(0, &rows)
+                });
+                let rows: Vec<i64> = trunc_rows.iter().map(|&i| i as i64).collect();
+                let fin = act_buf
+                    .frames
+                    .peek(frame_stack, &rows, ObsTensors::from_batch(&fin, self.device));
+                let v = self.values(&fin, memory)?;
                 for (j, &i) in trunc_rows.iter().enumerate() {
                     buffer.rewards[k + i] += cfg.gamma * v[j];
                 }
             }
+            dones.copy_from_slice(&buffer.dones[k..k + num_envs]);
+            act_buf.episode_starts(&dones);
             for e in &step.finished {
                 episodes += 1;
                 self.window.push(WindowEpisode::from(e), cfg.stats_window);
@@ -767,16 +853,34 @@ impl Trainer {
         }
         self.global_step += (num_steps * num_envs) as u64;
         // Tail bootstrap V(s_T).
-        let last_values = tch::no_grad(|| self.policy.value(&ObsTensors::from_batch(&next_obs, self.device)));
-        let last_values = Vec::<f32>::try_from(last_values.to_device(tch::Device::Cpu))?;
+        let memory = recurrent.map(|h| act_buf.memory(num_envs, h, self.device));
+        let next = act_buf
+            .frames
+            .peek(frame_stack, &all_rows, ObsTensors::from_batch(&next_obs, self.device));
+        let last_values = self.values(&next, memory)?;
         self.next_obs = Some(next_obs);
         self.act_buf = act_buf;
         Ok(Rollout {
             buffer,
+            initial_memory,
+            frames_before,
             last_values,
             episodes,
             steps: num_steps * num_envs,
         })
+    }
+
+    /// V(obs) per row (stacked for a frame-stacking policy), no grad; a recurrent critic
+    /// from `memory` `[rows, hidden]`.
+    fn values(&self, t: &ObsTensors, memory: Option<Tensor>) -> Result<Vec<f32>, RlError> {
+        let v = tch::no_grad(|| match &memory {
+            None => self.policy.value(t),
+            Some(m) => {
+                let starts = Tensor::zeros([t.len()], (Kind::Float, self.device));
+                self.policy.forward_sequence(t, m, &starts, 1).0.value
+            }
+        });
+        Ok(Vec::<f32>::try_from(v.to_device(tch::Device::Cpu))?)
     }
 
     /// Step 2: GAE over the rollout and the minibatch tensors; gives the buffer back for the
@@ -793,7 +897,25 @@ impl Trainer {
             cfg.gae_lambda,
         );
         let explained_variance = explained_variance(&buffer.values, &returns);
-        let batch = buffer.to_batch(&advantages, &returns, self.device);
+        let mut batch = buffer.to_batch(&advantages, &returns, self.device);
+        batch.initial_memory = rollout.initial_memory;
+        if let Some(before) = rollout.frames_before {
+            // Storage: the k − 1 frames before the rollout (frame-major), then its rows.
+            let k = self.policy.frame_stack();
+            let n = buffer.num_envs as i64;
+            let frame_major = |t: &Tensor| {
+                let len = t.size()[1] / (k as i64 - 1);
+                t.view([n, k as i64 - 1, len])
+                    .transpose(0, 1)
+                    .reshape([(k as i64 - 1) * n, len])
+            };
+            batch.obs = ObsTensors {
+                f32: Tensor::cat(&[frame_major(&before.f32), batch.obs.f32.shallow_clone()], 0),
+                u8: Tensor::cat(&[frame_major(&before.u8), batch.obs.u8.shallow_clone()], 0),
+            };
+            let index = crate::frames::stack_index(buffer.num_steps, buffer.num_envs, k, &buffer.episode_start_rows());
+            batch.frame_index = Some(Tensor::from_slice(&index).view([-1, k as i64]).to_device(self.device));
+        }
         self.buffer = Some(buffer);
         (batch, explained_variance)
     }
@@ -857,18 +979,53 @@ impl Trainer {
     fn update(&mut self, b: &RolloutBatch) -> Result<(Vec<GradStepStats>, usize), RlError> {
         let cfg = &self.config.ppo;
         let batch_size = b.log_probs.size()[0] as usize;
-        let mut b_inds: Vec<i64> = (0..batch_size as i64).collect();
+        let recurrent = self.policy.recurrent_dim().is_some();
+        // Feed-forward: shuffled rows. Recurrent: shuffled envs, each minibatch whole env
+        // sequences (CleanRL's recurrent PPO), replayed from the rollout's initial memory.
+        let mut b_inds: Vec<i64> = if recurrent {
+            (0..b.num_envs as i64).collect()
+        } else {
+            (0..batch_size as i64).collect()
+        };
+        let chunk = if recurrent {
+            (cfg.minibatch_size / b.num_steps).max(1)
+        } else {
+            cfg.minibatch_size
+        };
         let mut steps = Vec::new();
         let mut epochs_run = 0;
         for _epoch in 0..cfg.epochs {
             epochs_run += 1;
             b_inds.shuffle(&mut self.rng);
             let mut last_kl = 0.0;
-            for mb in b_inds.chunks(cfg.minibatch_size) {
+            for chosen in b_inds.chunks(chunk) {
+                let rows: Vec<i64>;
+                let mb: &[i64] = if recurrent {
+                    let n = b.num_envs as i64;
+                    rows = (0..b.num_steps as i64)
+                        .flat_map(|t| chosen.iter().map(move |&e| t * n + e))
+                        .collect();
+                    &rows
+                } else {
+                    chosen
+                };
                 let mb_inds = Tensor::from_slice(mb).to_device(self.device);
-                let mb_obs = b.obs.select(&mb_inds);
+                let mb_obs = b.minibatch_obs(&mb_inds);
                 let mb_actions = b.actions.index_select(0, &mb_inds);
-                let (newlogprob, entropy, newvalue) = self.policy.evaluate_actions(&mb_obs, &mb_actions);
+                let (newlogprob, entropy, newvalue) = match &b.initial_memory {
+                    Some(memory) if recurrent => {
+                        let envs = Tensor::from_slice(chosen).to_device(self.device);
+                        let (out, _) = self.policy.forward_sequence(
+                            &mb_obs,
+                            &memory.index_select(0, &envs),
+                            &b.starts.index_select(0, &mb_inds),
+                            b.num_steps as i64,
+                        );
+                        let (logp, entropy) = self.policy.log_prob_entropy(&out.dist, &mb_actions);
+                        (logp, entropy, out.value)
+                    }
+                    _ => self.policy.evaluate_actions(&mb_obs, &mb_actions),
+                };
                 let logratio = newlogprob - b.log_probs.index_select(0, &mb_inds);
                 let ratio = logratio.exp();
                 let (kl, clipfrac) = tch::no_grad(|| {

@@ -37,6 +37,37 @@ pub struct RolloutBatch {
     pub values: Tensor,
     pub advantages: Tensor,
     pub returns: Tensor,
+    /// f32 `[B]`: 1.0 where the row is the first of an episode inside this rollout (the step
+    /// before it ended one). A recurrent policy's memory is cleared there.
+    pub starts: Tensor,
+    /// Rows are `t · num_envs + env`: a recurrent update replays whole env sequences.
+    pub num_steps: usize,
+    pub num_envs: usize,
+    /// A recurrent policy's memory `[num_envs, hidden]` before the rollout's first step.
+    pub initial_memory: Option<Tensor>,
+    /// A frame-stacking policy's stacks: `[B, k]` rows of `obs` per row, oldest first
+    /// ([`crate::frames::stack_index`]); `obs` then holds the `k − 1` frames before the
+    /// rollout ahead of its own rows.
+    pub frame_index: Option<Tensor>,
+}
+
+impl RolloutBatch {
+    /// The network input of minibatch rows `rows`: single frames, or their frame stacks.
+    pub fn minibatch_obs(&self, rows: &Tensor) -> ObsTensors {
+        match &self.frame_index {
+            None => self.obs.select(rows),
+            Some(index) => {
+                let (n, k) = (rows.size()[0], index.size()[1]);
+                let o = self.obs.select(&index.index_select(0, rows).flatten(0, -1));
+                // Explicit widths: a part may have no elements.
+                let width = |t: &Tensor| k * t.size()[1];
+                ObsTensors {
+                    f32: o.f32.view([n, width(&o.f32)]),
+                    u8: o.u8.view([n, width(&o.u8)]),
+                }
+            }
+        }
+    }
 }
 
 impl RolloutBuffer {
@@ -82,6 +113,19 @@ impl RolloutBuffer {
         self.values[k..k + n].copy_from_slice(values);
     }
 
+    /// Rows whose previous step (same env) ended an episode.
+    pub fn episode_start_rows(&self) -> Vec<bool> {
+        let n = self.num_envs;
+        (0..self.num_steps * n).map(|k| k >= n && self.dones[k - n]).collect()
+    }
+
+    fn episode_starts(&self) -> Vec<f32> {
+        self.episode_start_rows()
+            .into_iter()
+            .map(|s| if s { 1.0 } else { 0.0 })
+            .collect()
+    }
+
     /// Flattens to tensors on `device`.
     pub fn to_batch(&self, advantages: &[f32], returns: &[f32], device: Device) -> RolloutBatch {
         let n = (self.num_steps * self.num_envs) as i64;
@@ -107,6 +151,11 @@ impl RolloutBuffer {
             values: t(&self.values),
             advantages: t(advantages),
             returns: t(returns),
+            starts: t(&self.episode_starts()),
+            num_steps: self.num_steps,
+            num_envs: self.num_envs,
+            initial_memory: None,
+            frame_index: None,
         }
     }
 }

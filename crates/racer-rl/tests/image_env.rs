@@ -2,7 +2,7 @@
 //! iteration (rollout storage keeps u8, minibatches convert) and reports race/* metrics.
 
 use racer_rl::bench::{bench_learner, paper_obs_spec};
-use racer_rl::policy::Precision;
+use racer_rl::policy::{PolicyConfig, Precision};
 use racer_rl::{DeviceChoice, PpoConfig, Trainer, TrainerConfig};
 use racer_sim::vector::{
     check_action_batch, ActionSpec, Actions, EnvError, EpisodeSummary, ObsBatch, ObsSpec, StepBatch, VectorEnv,
@@ -118,6 +118,10 @@ fn paper_encoder_trains_on_images() {
 
 #[test]
 fn bench_runs_at_small_resolution() {
-    let b = bench_learner(tch::Device::Cpu, Precision::Bf16, 40, 60, 4, 8, 1).unwrap();
+    let config = PolicyConfig {
+        precision: Precision::Bf16,
+        ..PolicyConfig::default()
+    };
+    let b = bench_learner(tch::Device::Cpu, &config, 40, 60, 4, 8, 1).unwrap();
     assert!(b.train_step_ms > 0.0 && b.forward_batch1_ms > 0.0 && b.matmul_flops_per_s > 0.0);
 }

@@ -2,7 +2,9 @@
 //! as the racing simulator, used by the learner's smoke tests.
 
 pub mod cartpole;
+pub mod memory;
 pub mod target;
 
 pub use cartpole::CartPole;
+pub use memory::CueRecall;
 pub use target::Target1D;

@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use racer_rl::bench::{bench_learner, paper_forward_flops};
-use racer_rl::policy::Precision;
+use racer_rl::policy::{ConvLayout, Precision};
 use racer_rl::{DeviceChoice, PpoConfig, Trainer, TrainerConfig};
 use racer_sim::config::EnvConfig;
 use racer_sim::vec_env::VecEnv;
@@ -18,6 +18,10 @@ pub struct BenchLearnArgs {
     /// auto (the training default), fp32 or bf16 (mixed precision: fp32 master weights).
     #[arg(long, default_value = "auto", value_parser = parse_precision)]
     precision: Precision,
+    /// Memory layout of the camera convolutions: channels_last (the default) or plain (NCHW,
+    /// what racer ran before; for the before/after comparison in README).
+    #[arg(long, default_value = "channels_last", value_parser = parse_layout)]
+    conv_layout: ConvLayout,
     /// Repetitions per timing.
     #[arg(long, default_value_t = 5)]
     reps: usize,
@@ -38,16 +42,30 @@ fn parse_precision(s: &str) -> Result<Precision, String> {
     }
 }
 
+fn parse_layout(s: &str) -> Result<ConvLayout, String> {
+    match s {
+        "channels_last" => Ok(ConvLayout::ChannelsLast),
+        "plain" => Ok(ConvLayout::Plain),
+        _ => Err(format!("{s:?}: expected channels_last or plain")),
+    }
+}
+
 pub fn run(args: BenchLearnArgs) -> anyhow::Result<()> {
     let device = args.device.resolve()?;
     println!(
-        "racer bench-learn: device {device:?}, precision {:?} (resolves to {:?}), libtorch threads {}, {} reps",
+        "racer bench-learn: device {device:?}, precision {:?} (resolves to {:?}), conv layout {:?}, libtorch threads {}, {} reps",
         args.precision,
         args.precision.resolve(device, true),
+        args.conv_layout,
         tch::get_num_threads(),
         args.reps
     );
-    let b = bench_learner(device, args.precision, 120, 160, args.envs, 256, args.reps)?;
+    let policy = racer_rl::PolicyConfig {
+        precision: args.precision,
+        conv_layout: args.conv_layout,
+        ..racer_rl::PolicyConfig::default()
+    };
+    let b = bench_learner(device, &policy, 120, 160, args.envs, 256, args.reps)?;
     let flops = paper_forward_flops(120, 160, 5);
     println!();
     println!("| measurement | value |");
@@ -76,10 +94,6 @@ pub fn run(args: BenchLearnArgs) -> anyhow::Result<()> {
     let cfg = EnvConfig::default();
     let mut env = VecEnv::new(&cfg, args.envs, 1, None).context("building the time-trial env")?;
     env.reset(1);
-    let policy = racer_rl::PolicyConfig {
-        precision: args.precision,
-        ..racer_rl::PolicyConfig::default()
-    };
     let mut trainer = Trainer::new(
         TrainerConfig {
             ppo: PpoConfig::default(),
@@ -96,11 +110,13 @@ pub fn run(args: BenchLearnArgs) -> anyhow::Result<()> {
         let scalars = stats.scalars();
         let get = |k: &str| scalars.iter().find(|(n, _)| n == k).map_or(f64::NAN, |(_, v)| *v);
         println!(
-            "| PPO iteration {} (2048 steps, {} envs, 4 epochs × 8 minibatches) | {:.2} s (rollout fps {:.0}) |",
+            "| PPO iteration {} (2048 steps, {} envs, 4 epochs × 8 minibatches) | {:.2} s (rollout {:.2} s at {:.0} steps/s, update {:.2} s) |",
             i + 1,
             args.envs,
             t.elapsed().as_secs_f64(),
-            get("time/fps")
+            get("time/rollout_seconds"),
+            get("time/fps"),
+            get("time/update_seconds"),
         );
     }
     Ok(())

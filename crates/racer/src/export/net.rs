@@ -141,6 +141,22 @@ impl PolicyNet {
             file: file.display().to_string(),
         };
         let cfg = &meta.config.policy;
+        if cfg.frame_stack > 1 {
+            bail!(
+                "{}: a frame-stacking policy (policy.frame_stack = {}) cannot be exported: the car \
+                 feeds its model one frame per sensor, as model_metadata.json describes it",
+                json.display(),
+                cfg.frame_stack
+            );
+        }
+        if cfg.gru_hidden > 0 {
+            bail!(
+                "{}: a recurrent policy (policy.gru_hidden = {}) cannot be exported: the car's \
+                 inference runs one frame at a time through a feed-forward graph and keeps no memory",
+                json.display(),
+                cfg.gru_hidden
+            );
+        }
         let mut cameras = Vec::new();
         let mut lidar = None;
         let mut latent = 0;
