@@ -76,7 +76,9 @@ class RacerTrainable(tune.Trainable):
         return True
 
 
-def run(population: int, iterations: int, interval: int, storage: str, base: dict = BASE):
+def run(population: int, iterations: int, interval: int, storage: str, base: dict = BASE, synch: bool = False):
+    """Runs PBT. `synch` makes every trial wait for the others at each perturbation point
+    (Tune's synchronous PBT): slower on a busy cluster, but every interval then exploits."""
     pbt = PopulationBasedTraining(
         time_attr="training_iteration",
         perturbation_interval=interval,
@@ -86,6 +88,7 @@ def run(population: int, iterations: int, interval: int, storage: str, base: dic
             "clip_range": tune.uniform(0.1, 0.3),
         },
         quantile_fraction=0.5 if population < 4 else 0.25,
+        synch=synch,
     )
     tuner = tune.Tuner(
         tune.with_resources(RacerTrainable, {"cpu": 1}),

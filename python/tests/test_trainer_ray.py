@@ -67,7 +67,9 @@ def test_population_based_training_exploits_a_checkpoint(tmp_path):
     pbt = load("pbt_tune")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        results = pbt.run(population=2, iterations=6, interval=2, storage=str(tmp_path), base=TINY)
+        # Synchronous PBT: asynchronous PBT skips an exploit when the other trial has not
+        # reported yet at that point, which on a loaded CI machine happened at every point.
+        results = pbt.run(population=2, iterations=6, interval=2, storage=str(tmp_path), base=TINY, synch=True)
     finally:
         ray.shutdown()
     assert not results.errors, results.errors

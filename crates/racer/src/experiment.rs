@@ -681,13 +681,25 @@ ppo.learning_rate = 1e-3
 
     #[test]
     fn resolved_config_round_trips() {
-        let m = Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/paper.toml")).unwrap();
-        for e in &m.experiments {
-            let text = e.to_toml().unwrap();
-            let t = parse_table(&text, "x").unwrap();
-            let back = Experiment::from_table_in(&t, &Origin::whole_file("x", &text, "x".into())).unwrap();
-            assert_eq!(&back, e);
+        // The manifests the project ships parse, and each resolved experiment round-trips
+        // (ablation_part2.toml starts from a trained checkpoint, so it needs a run first).
+        // fast.toml's reward is a Python file, as the program checks it.
+        racer_python::install();
+        for name in ["paper", "quick", "fast"] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{name}.toml"));
+            let m = Manifest::from_file(&path).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+            assert!(!m.experiments.is_empty(), "{name}");
+            for e in &m.experiments {
+                let text = e.to_toml().unwrap();
+                let t = parse_table(&text, "x").unwrap();
+                let back = Experiment::from_table_in(&t, &Origin::whole_file("x", &text, "x".into())).unwrap();
+                assert_eq!(&back, e, "{name}");
+            }
         }
+        let fast = Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/fast.toml")).unwrap();
+        let e = &fast.experiments[0].env;
+        assert_eq!(e.car.model, racer_sim::car::CarModel::Dynamic);
+        assert_eq!(e.action_space.type_name(), "continuous");
     }
 
     #[test]
