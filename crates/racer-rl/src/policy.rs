@@ -998,8 +998,9 @@ mod tests {
     }
 
     /// Channels-last and plain convolutions are the same function of the same parameters:
-    /// outputs and every gradient agree to float summation order (relative 1e-4; seen: at most
-    /// 2.3e-6 over seeds 1–5 and 7), on the stereo pair and on the RGB branch. Seeded: with
+    /// outputs and every gradient agree to float summation order (relative 1e-4; seen: 1.7e-6
+    /// here, at most 2.3e-6 over seeds 1–5 at batch 6), on the stereo pair and on the RGB
+    /// branch, at the smallest batch that runs channels-last. Seeded: with
     /// unlucky weights a ReLU input within rounding of 0 flips and moves one bias gradient
     /// by more (once 7e-3, unseeded).
     #[test]
