@@ -78,11 +78,11 @@ impl FrameHistory {
     /// The stacks rows `rows` would get if `obs` (one row per entry of `rows`) were pushed
     /// now, without pushing it: for the critic's look at an observation the policy will not
     /// act on (a truncated episode's final one, the rollout's next one).
-    fn peek(&self, rows: &Tensor, obs: &ObsTensors) -> ObsTensors {
+    fn peek(&self, rows: &[i64], obs: &ObsTensors) -> ObsTensors {
         let (f, u) = self.ordered();
-        let (f, u) = (f.index_select(0, rows), u.index_select(0, rows));
-        let rows_cpu = Vec::<i64>::try_from(rows.to_device(tch::Device::Cpu)).unwrap_or_default();
-        let fresh: Vec<f32> = rows_cpu
+        let index = Tensor::from_slice(rows).to_device(self.f32.device());
+        let (f, u) = (f.index_select(0, &index), u.index_select(0, &index));
+        let fresh: Vec<f32> = rows
             .iter()
             .map(|&i| {
                 if self.fresh.get(i as usize).copied().unwrap_or(true) {
@@ -147,10 +147,7 @@ impl Frames {
     /// See [`FrameHistory::peek`]; rows with no history yet are stacked as fresh.
     pub fn peek(&self, k: usize, rows: &[i64], obs: ObsTensors) -> ObsTensors {
         match &self.0 {
-            Some(h) if k > 1 && h.k == k as i64 => {
-                let rows = Tensor::from_slice(rows).to_device(obs.f32.device());
-                h.peek(&rows, &obs)
-            }
+            Some(h) if k > 1 && h.k == k as i64 => h.peek(rows, &obs),
             _ if k > 1 => obs.repeat_frames(k as i64),
             _ => obs,
         }

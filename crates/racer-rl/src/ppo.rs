@@ -827,13 +827,12 @@ impl Trainer {
                 for (j, &i) in trunc_rows.iter().enumerate() {
                     fin.copy_row_from(j, &step.final_obs, i);
                 }
-                // A recurrent critic judges the final observation with the env's memory.
-                let memory = recurrent.map(|h| {
-                    let rows: Vec<i64> = trunc_rows.iter().map(|&i| i as i64).collect();
-                    let rows = Tensor::from_slice(&rows).to_device(self.device);
-                    act_buf.memory(num_envs, h, self.device).index_select(0, &rows)
-                });
+                // The critic judges the final observation with the env's memory and frames.
                 let rows: Vec<i64> = trunc_rows.iter().map(|&i| i as i64).collect();
+                let memory = recurrent.map(|h| {
+                    let index = Tensor::from_slice(&rows).to_device(self.device);
+                    act_buf.memory(num_envs, h, self.device).index_select(0, &index)
+                });
                 let fin = act_buf
                     .frames
                     .peek(frame_stack, &rows, ObsTensors::from_batch(&fin, self.device));
@@ -979,7 +978,7 @@ impl Trainer {
     fn update(&mut self, b: &RolloutBatch) -> Result<(Vec<GradStepStats>, usize), RlError> {
         let cfg = &self.config.ppo;
         let batch_size = b.log_probs.size()[0] as usize;
-        let recurrent = self.policy.recurrent_dim().is_some();
+        let recurrent = b.initial_memory.is_some();
         // Feed-forward: shuffled rows. Recurrent: shuffled envs, each minibatch whole env
         // sequences (CleanRL's recurrent PPO), replayed from the rollout's initial memory.
         let mut b_inds: Vec<i64> = if recurrent {
@@ -1013,7 +1012,7 @@ impl Trainer {
                 let mb_obs = b.minibatch_obs(&mb_inds);
                 let mb_actions = b.actions.index_select(0, &mb_inds);
                 let (newlogprob, entropy, newvalue) = match &b.initial_memory {
-                    Some(memory) if recurrent => {
+                    Some(memory) => {
                         let envs = Tensor::from_slice(chosen).to_device(self.device);
                         let (out, _) = self.policy.forward_sequence(
                             &mb_obs,
@@ -1024,7 +1023,7 @@ impl Trainer {
                         let (logp, entropy) = self.policy.log_prob_entropy(&out.dist, &mb_actions);
                         (logp, entropy, out.value)
                     }
-                    _ => self.policy.evaluate_actions(&mb_obs, &mb_actions),
+                    None => self.policy.evaluate_actions(&mb_obs, &mb_actions),
                 };
                 let logratio = newlogprob - b.log_probs.index_select(0, &mb_inds);
                 let ratio = logratio.exp();
