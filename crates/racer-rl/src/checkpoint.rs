@@ -85,12 +85,18 @@ pub fn read_meta(json: &Path) -> Result<CheckpointMeta, RlError> {
 
 /// The JSON of the newest checkpoint in `dir` (by iteration), if any.
 pub fn latest_in(dir: &Path) -> Result<Option<PathBuf>, RlError> {
+    Ok(all_in(dir)?.pop().map(|(_, p)| p))
+}
+
+/// Every readable checkpoint in `dir` as `(iteration, JSON path)`, oldest first (a missing
+/// `dir` has none). Files that are not checkpoints of this build are skipped.
+pub fn all_in(dir: &Path) -> Result<Vec<(u64, PathBuf)>, RlError> {
     let rd = match std::fs::read_dir(dir) {
         Ok(rd) => rd,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
         Err(e) => return Err(RlError::io(dir, e)),
     };
-    let mut best: Option<(u64, PathBuf)> = None;
+    let mut found = Vec::new();
     for entry in rd.flatten() {
         let p = entry.path();
         let is_ckpt = p.extension().is_some_and(|e| e == "json")
@@ -99,12 +105,12 @@ pub fn latest_in(dir: &Path) -> Result<Option<PathBuf>, RlError> {
             continue;
         }
         if let Ok(m) = read_meta(&p) {
-            if best.as_ref().is_none_or(|(it, _)| m.iteration >= *it) {
-                best = Some((m.iteration, p));
-            }
+            found.push((m.iteration, p));
         }
     }
-    Ok(best.map(|(_, p)| p))
+    // Ties (two files of one iteration) keep a fixed order: by path.
+    found.sort();
+    Ok(found)
 }
 
 /// JSON has no infinity: store unbounded parts with gymnasium's ±f32::MAX.

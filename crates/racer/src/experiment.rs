@@ -27,7 +27,10 @@
 //! over it. `ppo.total_iterations` (used only by `anneal_lr`) is set to `iterations`.
 //!
 //! A **manifest** lists stages: top-level `out_dir`, `final_eval_episodes` (20),
-//! `final_eval_seed`, `final_eval_max_steps` (100 000), an optional `[defaults]` experiment table merged under every
+//! `final_eval_seed`, `final_eval_max_steps` (100 000), `race_laps` (3: the laps of the
+//! league-format races after the final evaluation), `race_checkpoints` (false: also race
+//! every saved checkpoint of each stage, for the report's lap-time-vs-training-time figure),
+//! an optional `[defaults]` experiment table merged under every
 //! `[[experiment]]` (TOML tables merged key by key, nested tables recursively; the
 //! experiment's own keys win). `init_from` naming another experiment of the manifest makes
 //! it a dependency; stages run in dependency order, and cycles are errors.
@@ -101,6 +104,10 @@ pub struct Manifest {
     pub final_eval_seed: u64,
     /// Step cap of a final-evaluation episode (100 000).
     pub final_eval_max_steps: u64,
+    /// Laps of each league-format race after the final evaluation (3).
+    pub race_laps: u32,
+    /// Also race every saved checkpoint of every stage on its native scenario (false).
+    pub race_checkpoints: bool,
     /// Stages in file order.
     pub experiments: Vec<Experiment>,
     /// The manifest's text, as read.
@@ -394,6 +401,8 @@ impl Manifest {
                 "final_eval_episodes",
                 "final_eval_seed",
                 "final_eval_max_steps",
+                "race_laps",
+                "race_checkpoints",
                 "defaults",
                 "experiment",
             ]
@@ -401,7 +410,7 @@ impl Manifest {
             {
                 bail!(
                     "{file}: unknown key `{k}`: expected out_dir, final_eval_episodes, final_eval_seed, \
-                     final_eval_max_steps, [defaults] or [[experiment]]"
+                     final_eval_max_steps, race_laps, race_checkpoints, [defaults] or [[experiment]]"
                 );
             }
         }
@@ -426,6 +435,15 @@ impl Manifest {
         if final_eval_max_steps == 0 {
             bail!("{file}: `final_eval_max_steps` = 0: expected at least 1");
         }
+        let race_laps = int("race_laps", 3)?;
+        if !(1..=1000).contains(&race_laps) {
+            bail!("{file}: `race_laps` = {race_laps}: expected 1 to 1000 laps");
+        }
+        let race_checkpoints = match top.get("race_checkpoints") {
+            None => false,
+            Some(toml::Value::Boolean(b)) => *b,
+            Some(v) => bail!("{file}: `race_checkpoints` = {v}: expected true or false"),
+        };
         let defaults = match top.get("defaults") {
             None => toml::Table::new(),
             Some(toml::Value::Table(t)) => t.clone(),
@@ -463,6 +481,8 @@ impl Manifest {
             final_eval_episodes,
             final_eval_seed,
             final_eval_max_steps,
+            race_laps: race_laps as u32,
+            race_checkpoints,
             experiments,
             text: text.to_string(),
         };
@@ -685,7 +705,7 @@ ppo.learning_rate = 1e-3
         // (ablation_part2.toml starts from a trained checkpoint, so it needs a run first).
         // fast.toml's reward is a Python file, as the program checks it.
         racer_python::install();
-        for name in ["paper", "quick", "fast"] {
+        for name in ["paper", "quick", "fast", "fast_discrete"] {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{name}.toml"));
             let m = Manifest::from_file(&path).unwrap_or_else(|e| panic!("{name}: {e:#}"));
             assert!(!m.experiments.is_empty(), "{name}");
@@ -700,6 +720,35 @@ ppo.learning_rate = 1e-3
         let e = &fast.experiments[0].env;
         assert_eq!(e.car.model, racer_sim::car::CarModel::Dynamic);
         assert_eq!(e.action_space.type_name(), "continuous");
+        assert_eq!((fast.race_laps, fast.race_checkpoints), (20, true));
+        let discrete =
+            Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/fast_discrete.toml"))
+                .unwrap();
+        let e = &discrete.experiments[0].env;
+        let racer_sim::action::ActionSpace::Discrete(actions) = &e.action_space else {
+            panic!("fast_discrete.toml: expected a discrete action space");
+        };
+        let mut speeds: Vec<f64> = actions.iter().map(|a| a.speed).collect();
+        speeds.sort_by(f64::total_cmp);
+        speeds.dedup();
+        assert_eq!((actions.len(), speeds), (15, vec![1.5, 2.5, 3.5]));
+    }
+
+    #[test]
+    fn race_keys_default_and_are_checked() {
+        let m = manifest(&with("[[experiment]]\nname = \"a\"\n")).unwrap();
+        assert_eq!((m.race_laps, m.race_checkpoints), (3, false));
+        let bad = |top: &str| {
+            let text = format!("out_dir = \"o\"\n{top}\n[[experiment]]\nname = \"a\"\n");
+            format!("{:#}", Manifest::from_str(&text, "m.toml").unwrap_err())
+        };
+        let e = bad("race_laps = 0");
+        assert!(
+            e.contains("m.toml") && e.contains("`race_laps` = 0") && e.contains("1 to 1000"),
+            "{e}"
+        );
+        let e = bad("race_checkpoints = \"yes\"");
+        assert!(e.contains("`race_checkpoints`") && e.contains("true or false"), "{e}");
     }
 
     #[test]

@@ -19,6 +19,8 @@ fn manifest(out: &Path) -> String {
 out_dir = "{}"
 final_eval_episodes = 2
 final_eval_max_steps = 400
+race_laps = 1
+race_checkpoints = true
 [defaults]
 num_envs = 2
 threads = 1
@@ -286,6 +288,48 @@ fn pipeline_end_to_end_with_warm_start_and_exact_resume() {
         report.contains("### League-format races") && report.contains("| 1 | "),
         "{report}"
     );
+    // `race_checkpoints = true`: a 1-lap race of every saved checkpoint of each stage, in
+    // stage order, the same after the kills, and the lap-time figure in the report.
+    let checkpoint_races = |d: &Path| {
+        let mut v = json(&d.join("eval/checkpoint_races.json"));
+        for r in v.as_array_mut().unwrap() {
+            r["race"].as_object_mut().unwrap().remove("checkpoint");
+        }
+        v
+    };
+    let races = checkpoint_races(&a);
+    let order: Vec<(String, u64)> = races
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r["stage"].as_str().unwrap().to_string(),
+                r["iteration"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    let expect: Vec<(String, u64)> = [
+        ("first", 2),
+        ("first", 4),
+        ("first", 6),
+        ("second", 0),
+        ("second", 2),
+        ("second", 3),
+    ]
+    .iter()
+    .map(|(s, i)| (s.to_string(), *i))
+    .collect();
+    assert_eq!(order, expect);
+    assert!(races
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|r| r["race"]["rules"]["laps"] == 1));
+    assert_eq!(races, checkpoint_races(&b), "checkpoint_races.json differs");
+    assert!(report.contains("### Lap time against training time"), "{report}");
+    assert!(report.contains("| first | 6 |"), "{report}");
+    assert!(a.join("report/figure_lap_time_vs_training_time.png").is_file());
     // No temporary or empty files were left behind by the kills.
     for stage in ["first", "second"] {
         for dir in [b.join(stage), b.join(stage).join("checkpoints")] {

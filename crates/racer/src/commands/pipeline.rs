@@ -1,7 +1,7 @@
 //! `racer pipeline`: every stage of a manifest in dependency order, then the final
 //! evaluation (and the report).
 
-use crate::commands::race::{league_table, race, race_env, RaceResult, RaceRules};
+use crate::commands::race::{league_table, race, race_env, CheckpointRace, RaceResult, RaceRules};
 use crate::evaluation::{eval_cell, write_results, Agent, TRACKS};
 use crate::experiment::{resolve_init_path, Manifest};
 use crate::results::EvalResults;
@@ -17,7 +17,9 @@ use std::path::{Path, PathBuf};
 /// time-trial agent on all three tracks, time-trial agents trained from scratch also on
 /// the object-avoidance and head-to-bot scenarios of the manifest (the no-adaptation
 /// baseline); see `racer eval --help` for the protocol. Then a league-format race of every
-/// agent on its native scenario into OUT_DIR/eval/league.{json,md} (`racer race`).
+/// agent on its native scenario into OUT_DIR/eval/league.{json,md} (`racer race`; the
+/// manifest's `race_laps`), and with `race_checkpoints = true` of every saved checkpoint
+/// into OUT_DIR/eval/checkpoint_races.json (the report's lap time against training time).
 #[derive(clap::Args)]
 pub struct PipelineArgs {
     /// Manifest TOML: out_dir, final_eval_episodes, [defaults], [[experiment]] (see
@@ -131,6 +133,14 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
         )?;
         crate::evaluation::write_atomic(&dir.join("league.md"), league_table(&races).as_bytes())?;
         println!("wrote {}/league.json and league.md", dir.display());
+        if m.race_checkpoints {
+            let races = checkpoint_races(&m, &dir.join("checkpoint_races"))?;
+            crate::evaluation::write_atomic(
+                &dir.join("checkpoint_races.json"),
+                serde_json::to_string_pretty(&races)?.as_bytes(),
+            )?;
+            println!("wrote {}/checkpoint_races.json", dir.display());
+        }
     }
     let report = crate::commands::report::write_report(&out).context("writing the report")?;
     println!("wrote {}", report.display());
@@ -165,37 +175,72 @@ pub fn final_evaluation(m: &Manifest, finals: &[(String, PathBuf)]) -> anyhow::R
     Ok(results)
 }
 
-/// A league-format race of every stage's final agent on its native track and race type
-/// (`racer race` defaults: 3 laps, 5 s off-track and collision penalties, 100 resets, 600 s),
-/// obstacles and bots from the final evaluation's seed; sim traces under `dir/<stage>/`.
-pub fn league_races(m: &Manifest, finals: &[(String, PathBuf)], dir: &Path) -> anyhow::Result<Vec<RaceResult>> {
-    let rules = RaceRules {
-        laps: 3,
+/// The rules of the pipeline's league-format races: `racer race`'s defaults (5 s off-track
+/// and collision penalties, 100 resets, 600 s) with the manifest's `race_laps`; the time
+/// limit grows with the laps (60 s a lap) so that a long race is not cut short.
+pub fn race_rules(m: &Manifest) -> RaceRules {
+    RaceRules {
+        laps: m.race_laps,
         off_track_penalty: 5.0,
         collision_penalty: 5.0,
         max_resets: 100,
-        max_seconds: 600.0,
-    };
+        max_seconds: 600f64.max(60.0 * f64::from(m.race_laps)),
+    }
+}
+
+/// One league-format race of `name`'s checkpoint `ck` on its stage's native track and race
+/// type, obstacles and bots from the final evaluation's seed; the sim trace goes to `dir`.
+fn race_stage(m: &Manifest, name: &str, ck: &Path, dir: &Path) -> anyhow::Result<Option<RaceResult>> {
+    let Some(e) = m.get(name) else { return Ok(None) };
+    let agent = Agent::load(name, ck, None)?;
+    let mut cfg = race_env(&agent.env, &e.env.world_name, e.env.race_type(), false);
+    cfg.max_steps = 1_000_000;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let r = race(&agent, &cfg, &race_rules(m), m.final_eval_seed, dir, false)
+        .with_context(|| format!("league race of `{name}` ({})", ck.display()))?;
+    Ok(Some(r))
+}
+
+fn describe(r: &RaceResult) -> String {
+    if r.finished {
+        format!("{:.2} s, {} resets", r.total_time, r.resets.total())
+    } else {
+        format!("DNF after {} laps, {} resets", r.lap_times.len(), r.resets.total())
+    }
+}
+
+/// A league-format race ([`race_rules`]) of every stage's final agent on its native track
+/// and race type; sim traces under `dir/<stage>/`.
+pub fn league_races(m: &Manifest, finals: &[(String, PathBuf)], dir: &Path) -> anyhow::Result<Vec<RaceResult>> {
     let mut out = Vec::new();
     for (name, ck) in finals {
-        let Some(e) = m.get(name) else { continue };
-        let agent = Agent::load(name, ck, None)?;
-        let mut cfg = race_env(&agent.env, &e.env.world_name, e.env.race_type(), false);
-        cfg.max_steps = 1_000_000;
-        let stage_dir = dir.join(name);
-        std::fs::create_dir_all(&stage_dir).with_context(|| format!("creating {}", stage_dir.display()))?;
-        let r = race(&agent, &cfg, &rules, m.final_eval_seed, &stage_dir, false)
-            .with_context(|| format!("league race of `{name}`"))?;
-        println!(
-            "league race {name} on {}: {}",
-            e.env.world_name,
-            if r.finished {
-                format!("{:.2} s, {} resets", r.total_time, r.resets.total())
-            } else {
-                format!("DNF after {} laps, {} resets", r.lap_times.len(), r.resets.total())
+        if let Some(r) = race_stage(m, name, ck, &dir.join(name))? {
+            println!("league race {name} on {}: {}", r.track, describe(&r));
+            out.push(r);
+        }
+    }
+    Ok(out)
+}
+
+/// With `race_checkpoints = true`: the same race for every saved checkpoint of every stage
+/// (the report's lap-time-vs-training-time figure); sim traces under
+/// `dir/<stage>/iter_NNNNNN/`.
+pub fn checkpoint_races(m: &Manifest, dir: &Path) -> anyhow::Result<Vec<CheckpointRace>> {
+    let mut out = Vec::new();
+    for i in m.order()? {
+        let name = &m.experiments[i].name;
+        let checkpoints = racer_rl::checkpoint::all_in(&m.out_dir.join(name).join("checkpoints"))?;
+        for (iteration, ck) in checkpoints {
+            let sub = dir.join(name).join(format!("iter_{iteration:06}"));
+            if let Some(race) = race_stage(m, name, &ck, &sub)? {
+                println!("checkpoint race {name} iteration {iteration}: {}", describe(&race));
+                out.push(CheckpointRace {
+                    stage: name.clone(),
+                    iteration,
+                    race,
+                });
             }
-        );
-        out.push(r);
+        }
     }
     Ok(out)
 }

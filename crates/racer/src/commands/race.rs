@@ -98,6 +98,25 @@ pub struct RaceResult {
     pub steps: u64,
 }
 
+/// One entry of the pipeline's `eval/checkpoint_races.json`: the league-format race of one
+/// saved checkpoint of a stage (`race_checkpoints = true` in the manifest).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CheckpointRace {
+    pub stage: String,
+    /// The checkpoint's PPO iteration.
+    pub iteration: u64,
+    pub race: RaceResult,
+}
+
+impl RaceResult {
+    /// Mean lap time (s) when every lap was driven without a reset, else `None`: the
+    /// league's clean-race figure (a reset's penalty would hide in a mean).
+    pub fn clean_mean_lap(&self) -> Option<f64> {
+        (self.finished && self.resets.total() == 0 && !self.lap_times.is_empty())
+            .then(|| self.lap_times.iter().sum::<f64>() / self.lap_times.len() as f64)
+    }
+}
+
 /// Resets by cause.
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct Resets {

@@ -11,6 +11,7 @@ mod figures;
 mod progress;
 mod table;
 
+use crate::commands::race::CheckpointRace;
 use crate::results::EvalResults;
 use anyhow::Context;
 use figures::{BoxCell, BoxPanel, Figure, Line, LinePanel, Panel, Rule, YRange, SMOOTH_WINDOW};
@@ -31,6 +32,9 @@ pub const FIGURE1: (&str, (u32, u32)) = ("figure1_time_trial", (1800, 520));
 pub const FIGURE2: (&str, (u32, u32)) = ("figure2_part2", (1800, 520));
 pub const FIGURE_OTHER: (&str, (u32, u32)) = ("figure_other_stages", (1800, 520));
 pub const FIGURE3: &str = "figure3_evaluation";
+pub const FIGURE_LAP_TIME: (&str, (u32, u32)) = ("figure_lap_time_vs_training_time", (1400, 520));
+/// The training wall-clock column of progress.csv.
+const WALL_SECONDS: &str = "time/wall_seconds";
 /// Figure 3's height; its width grows with the number of cells ([`figure3_width`]).
 pub const FIGURE3_HEIGHT: u32 = 1000;
 
@@ -245,6 +249,7 @@ fn figure1(run_dir: &Path, stages: &[Stage], others: &[String], missing: &mut Ve
                 y_range: progress_range(),
                 legend: SeriesLabelPosition::LowerRight,
                 empty: "no race/progress_mean values".into(),
+                smooth: true,
             }),
             Panel::Line(LinePanel {
                 title: "(b) mean episode reward (tt_wide)".into(),
@@ -256,6 +261,7 @@ fn figure1(run_dir: &Path, stages: &[Stage], others: &[String], missing: &mut Ve
                 y_range: YRange::Auto,
                 legend: SeriesLabelPosition::LowerRight,
                 empty: why("rollout/ep_rew_mean"),
+                smooth: true,
             }),
             Panel::Line(LinePanel {
                 title: "(c) approx. KL divergence (tt_wide)".into(),
@@ -267,6 +273,7 @@ fn figure1(run_dir: &Path, stages: &[Stage], others: &[String], missing: &mut Ve
                 y_range: YRange::AtLeast(0.0, 0.06),
                 legend: SeriesLabelPosition::UpperRight,
                 empty: why("train/approx_kl"),
+                smooth: true,
             }),
         ],
     })
@@ -296,6 +303,7 @@ fn dynamics_figure(
             y_range: range,
             legend,
             empty: format!("no {col} values"),
+            smooth: true,
         })
     };
     Figure {
@@ -332,6 +340,134 @@ fn dynamics_figure(
             ),
         ],
     }
+}
+
+/// Training minutes of `stage` at `iteration`, from its progress.csv.
+fn training_minutes(stages: &[Stage], stage: &str, iteration: u64) -> Option<f64> {
+    let s = stages.iter().find(|s| s.name == stage)?;
+    Some(s.progress.at_iteration(WALL_SECONDS, iteration)? / 60.0)
+}
+
+/// The lap-time-vs-training-time figure of the pipeline's checkpoint races.
+fn lap_time_figure(races: &[CheckpointRace], stages: &[Stage], others: &[String], missing: &mut Vec<String>) -> Figure {
+    let mut names: Vec<&str> = Vec::new();
+    for r in races {
+        if !names.contains(&r.stage.as_str()) {
+            names.push(&r.stage);
+        }
+    }
+    let mut laps = Vec::new();
+    let mut resets = Vec::new();
+    for name in names {
+        let (mut lap_points, mut reset_points) = (Vec::new(), Vec::new());
+        for r in races.iter().filter(|r| r.stage == name) {
+            let Some(minutes) = training_minutes(stages, name, r.iteration) else {
+                missing.push(format!(
+                    "checkpoint race `{name}` iteration {}: no `{WALL_SECONDS}` for that iteration in \
+                     `{name}/progress.csv`; left out of the lap-time figure.",
+                    r.iteration
+                ));
+                continue;
+            };
+            if let Some(lap) = r.race.clean_mean_lap() {
+                lap_points.push((minutes, lap));
+            }
+            reset_points.push((minutes, f64::from(r.race.resets.total())));
+        }
+        let color = color_of(name, others);
+        laps.push(Line {
+            label: name.to_string(),
+            color,
+            points: lap_points,
+        });
+        resets.push(Line {
+            label: name.to_string(),
+            color,
+            points: reset_points,
+        });
+    }
+    let panel = |title: &str, y: &str, lines, range, empty: &str| {
+        Panel::Line(LinePanel {
+            title: title.into(),
+            x_label: "training wall time (min)".into(),
+            y_label: y.into(),
+            lines,
+            rules: vec![],
+            marks: vec![],
+            y_range: range,
+            legend: SeriesLabelPosition::UpperRight,
+            empty: empty.into(),
+            smooth: false,
+        })
+    };
+    Figure {
+        title: "Lap time against training time (league-format races of every checkpoint)".into(),
+        size: FIGURE_LAP_TIME.1,
+        grid: (1, 2),
+        panels: vec![
+            panel(
+                "(a) mean lap time, clean races",
+                "mean lap (s)",
+                laps,
+                YRange::Auto,
+                "no clean race (every race had a reset or did not finish)",
+            ),
+            panel(
+                "(b) resets per race",
+                "resets",
+                resets,
+                YRange::AtLeast(0.0, 1.0),
+                "no checkpoint race",
+            ),
+        ],
+    }
+}
+
+/// One row per checkpoint race, and each stage's fastest clean checkpoint.
+fn checkpoint_race_table(races: &[CheckpointRace], stages: &[Stage]) -> String {
+    let mut md = String::from(
+        "| Stage | Iteration | Training (min) | Finished | Resets | Mean lap (s) | Best lap (s) | Total (s) |\n\
+         |---|---:|---:|---|---:|---:|---:|---:|\n",
+    );
+    for r in races {
+        let best = r.race.lap_times.iter().copied().reduce(f64::min);
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {:.2} |",
+            r.stage,
+            r.iteration,
+            fmt_opt(training_minutes(stages, &r.stage, r.iteration), 1),
+            if r.race.finished { "yes" } else { "DNF" },
+            r.race.resets.total(),
+            fmt_opt(r.race.clean_mean_lap(), 2),
+            fmt_opt(best, 2),
+            r.race.total_time
+        );
+    }
+    let mut names: Vec<&str> = Vec::new();
+    for r in races {
+        if !names.contains(&r.stage.as_str()) {
+            names.push(&r.stage);
+        }
+    }
+    md.push('\n');
+    for name in names {
+        let best = races
+            .iter()
+            .filter(|r| r.stage == name)
+            .filter_map(|r| Some((r.race.clean_mean_lap()?, r)))
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let _ = match best {
+            Some((lap, r)) => writeln!(
+                md,
+                "- `{name}`: fastest clean race at iteration {} ({} min of training): mean lap {lap:.2} s.",
+                r.iteration,
+                fmt_opt(training_minutes(stages, name, r.iteration), 1)
+            ),
+            None => writeln!(md, "- `{name}`: no clean race."),
+        };
+    }
+    md
 }
 
 /// Figure 3: per-episode progress (with the 100 % line dotted) and lap time of completed
@@ -551,13 +687,42 @@ pub fn write_report_to(run_dir: &Path, out: &Path) -> anyhow::Result<PathBuf> {
 
 ",
         );
-        md.push_str(
-            "As the DeepRacer evaluation runs a race with resets allowed (`racer race`): 3 laps from the start \
+        let laps = races.first().map_or(3, |r| r.rules.laps);
+        let _ = write!(
+            md,
+            "As the DeepRacer evaluation runs a race with resets allowed (`racer race`): {laps} laps from the start \
              line, deterministic policy; off track, reversed or stuck puts the car back on the track after a 5 s \
              penalty, a crash 1 m behind the object after 5 s; total and lap times include the penalties. DNF: \
-             more than 100 resets or 600 s.\n\n",
+             more than 100 resets or the time limit.\n\n",
         );
         md.push_str(&crate::commands::race::league_table(&races));
+        md.push('\n');
+    }
+    let checkpoint_path = run_dir.join("eval").join("checkpoint_races.json");
+    if checkpoint_path.is_file() {
+        let text = std::fs::read_to_string(&checkpoint_path)
+            .with_context(|| format!("reading {}", checkpoint_path.display()))?;
+        let races: Vec<CheckpointRace> =
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", checkpoint_path.display()))?;
+        md.push_str(
+            "### Lap time against training time
+
+",
+        );
+        md.push_str(
+            "The same league-format race for every saved checkpoint of each stage (`race_checkpoints = true`), \
+             against the stage's training wall time at that checkpoint (`time/wall_seconds` in its \
+             progress.csv). A mean lap is drawn only for a clean race: every lap driven, no reset.\n\n",
+        );
+        let fig = lap_time_figure(&races, &stages, &other_names, &mut missing);
+        figures::write_figure(&fig, out, FIGURE_LAP_TIME.0)?;
+        embed(
+            &mut md,
+            FIGURE_LAP_TIME.0,
+            "Lap time against training time: (a) mean lap time of each clean race, (b) resets in each race \
+             (a reset costs the off-track or collision penalty), one line per stage.",
+        );
+        md.push_str(&checkpoint_race_table(&races, &stages));
         md.push('\n');
     }
 
@@ -812,6 +977,76 @@ mod tests {
         assert!(md.contains("Figure 2 not drawn"), "{md}");
         assert!(md.contains("`eval/results.json` not found"), "{md}");
         assert!(md.contains("| `quick_tt` | 3 | 6144 |"), "{md}");
+        let _ = std::fs::remove_dir_all(run);
+    }
+
+    fn checkpoint_race(stage: &str, iteration: u64, laps: &[f64], resets: u32) -> CheckpointRace {
+        use crate::commands::race::{RaceResult, RaceRules, Resets};
+        CheckpointRace {
+            stage: stage.into(),
+            iteration,
+            race: RaceResult {
+                agent: stage.into(),
+                checkpoint: format!("{stage}/checkpoints/iter_{iteration:06}.json"),
+                track: "reInvent2019_wide".into(),
+                race_type: "time_trial".into(),
+                rules: RaceRules {
+                    laps: 3,
+                    off_track_penalty: 5.0,
+                    collision_penalty: 5.0,
+                    max_resets: 100,
+                    max_seconds: 600.0,
+                },
+                finished: laps.len() == 3,
+                total_time: laps.iter().sum(),
+                lap_times: laps.to_vec(),
+                resets: Resets {
+                    off_track: resets,
+                    ..Resets::default()
+                },
+                penalty_seconds: 5.0 * f64::from(resets),
+                last_lap_progress: 0.0,
+                steps: 0,
+            },
+        }
+    }
+
+    #[test]
+    fn checkpoint_races_give_the_lap_time_figure_and_table() {
+        let run = tmp("checkpoint-races");
+        let stage = run.join("fast_wide");
+        std::fs::create_dir_all(&stage).unwrap();
+        // 30 s of training per iteration.
+        let mut csv = String::from("time/iterations,time/total_timesteps,time/wall_seconds\n");
+        for i in 1..=30u64 {
+            let _ = writeln!(csv, "{i},{},{}", i * 2048, 30 * i);
+        }
+        std::fs::write(stage.join("progress.csv"), csv).unwrap();
+        std::fs::create_dir_all(run.join("eval")).unwrap();
+        let races = vec![
+            checkpoint_race("fast_wide", 10, &[9.0, 13.0], 2),
+            checkpoint_race("fast_wide", 20, &[8.5, 8.25, 8.0], 0),
+            // A clean race that is slower than iteration 20's, and one the log does not know.
+            checkpoint_race("fast_wide", 30, &[9.0, 9.0, 9.0], 0),
+            checkpoint_race("fast_wide", 40, &[7.0, 7.0, 7.0], 0),
+        ];
+        std::fs::write(
+            run.join("eval").join("checkpoint_races.json"),
+            serde_json::to_string(&races).unwrap(),
+        )
+        .unwrap();
+        let md = std::fs::read_to_string(write_report(&run).unwrap()).unwrap();
+        check_figure(&run.join("report"), FIGURE_LAP_TIME.0, FIGURE_LAP_TIME.1);
+        for row in [
+            "| fast_wide | 10 | 5.0 | DNF | 2 | — | 9.00 | 22.00 |",
+            "| fast_wide | 20 | 10.0 | yes | 0 | 8.25 | 8.00 | 24.75 |",
+            "| fast_wide | 40 | — | yes | 0 | 7.00 | 7.00 | 21.00 |",
+            // The fastest clean race is named even when the log has no time for it.
+            "- `fast_wide`: fastest clean race at iteration 40 (— min of training): mean lap 7.00 s.",
+            "checkpoint race `fast_wide` iteration 40: no `time/wall_seconds`",
+        ] {
+            assert!(md.contains(row), "report.md lacks {row:?}:\n{md}");
+        }
         let _ = std::fs::remove_dir_all(run);
     }
 

@@ -50,6 +50,9 @@ pub struct LinePanel {
     pub legend: SeriesLabelPosition,
     /// Shown instead of the chart when there are no points.
     pub empty: String,
+    /// Draw a moving average over long curves (training curves); else every point is drawn
+    /// as it is, with a dot (a handful of measurements).
+    pub smooth: bool,
 }
 
 /// One box of a box panel.
@@ -341,7 +344,7 @@ fn draw_line_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &LinePa
     for l in &p.lines {
         let c = l.color;
         let legend = move |(x, y): (i32, i32)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(2));
-        if l.points.len() >= SMOOTH_WINDOW {
+        if p.smooth && l.points.len() >= SMOOTH_WINDOW {
             chart
                 .draw_series(LineSeries::new(l.points.iter().copied(), c.mix(0.3).stroke_width(1)))
                 .map_err(de)?;
@@ -594,6 +597,7 @@ mod tests {
             y_range: YRange::Auto,
             legend: UpperRight,
             empty: String::new(),
+            smooth: true,
         };
         // A curve low on the right: the preferred upper right is free.
         let low = panel((0..100).map(|i| (i as f64, 10.0)).collect());

@@ -140,6 +140,16 @@ impl Progress {
             .collect()
     }
 
+    /// `column` in the row of PPO iteration `iteration` (`time/iterations`), if both exist.
+    pub fn at_iteration(&self, column: &str, iteration: u64) -> Option<f64> {
+        let it = self.index(ITERATIONS)?;
+        let c = self.index(column)?;
+        self.rows
+            .iter()
+            .find(|r| r[it] == Some(iteration as f64))
+            .and_then(|r| r[c])
+    }
+
     /// The largest x (the stage's final env step).
     pub fn final_x(&self) -> Option<f64> {
         self.x().into_iter().flatten().reduce(f64::max)
