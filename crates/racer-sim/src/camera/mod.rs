@@ -24,6 +24,7 @@
 use crate::geometry::{Pose, Vec2};
 use crate::scene::{ObjectKind, SceneObject};
 use crate::track::Track;
+use std::sync::Arc;
 
 /// Which camera rig the car carries (the simapp's sensor names).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -58,6 +59,10 @@ pub struct CameraConfig {
     /// Objects whose footprint is farther than this from the camera are not drawn (m);
     /// default 10 (they would be a few pixels at most).
     pub object_range: f64,
+    /// Yaw of the rig about the vertical axis through (`mount_x`, 0) (rad, positive = left);
+    /// default 0. The DeepRacer's bracket points straight ahead; `[randomization]` turns it
+    /// a little to stand in for a camera that is not mounted quite straight.
+    pub yaw: f64,
 }
 
 impl Default for CameraConfig {
@@ -72,6 +77,7 @@ impl Default for CameraConfig {
             mount_z: 0.130,
             baseline: 0.06,
             object_range: 10.0,
+            yaw: 0.0,
         }
     }
 }
@@ -125,6 +131,9 @@ impl CameraConfig {
         if self.object_range.is_nan() || self.object_range <= 0.0 {
             return Err(format!("camera object_range {} must be > 0", self.object_range));
         }
+        if !(self.yaw.is_finite() && self.yaw.abs() < std::f64::consts::FRAC_PI_2) {
+            return Err(format!("camera yaw {} rad must be within ±π/2", self.yaw));
+        }
         Ok(())
     }
 }
@@ -142,29 +151,104 @@ use texture::*;
 // ---------------------------------------------------------------------------------------
 // The renderer.
 
+/// The paint of the floor texture, sRGB. [`Default`] is the palette close to the DeepRacer
+/// worlds; `[randomization] floor_shade` draws others.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FloorColours {
+    /// Off the road (a light green carpet).
+    pub floor: [u8; 3],
+    /// Asphalt.
+    pub road: [u8; 3],
+    /// Border lines.
+    pub border: [u8; 3],
+    /// Centre line dashes.
+    pub dash: [u8; 3],
+}
+
+impl Default for FloorColours {
+    fn default() -> Self {
+        FloorColours {
+            floor: FLOOR,
+            road: ROAD,
+            border: BORDER,
+            dash: DASH,
+        }
+    }
+}
+
 /// Renders camera images of one track. Built once per track (and camera config), then shared
 /// by any number of environments (it is immutable: `Send + Sync`).
 pub struct CameraRenderer {
     cfg: CameraConfig,
     cam: Pinhole,
-    texture: FloorTexture,
+    /// Shared by the renderers of one track's rig variants ([`CameraRenderer::variants`]).
+    texture: Arc<FloorTexture>,
+    /// Shared by the renderers of one rig over several floor variants.
+    rig: Arc<RigTables>,
     /// One per pixel, row-major (what `runs` and `taps` are made of; the tests read it).
+    #[cfg(test)]
+    rays: Vec<FloorRay>,
+    /// The sky shade in the output colour space.
+    sky: [f32; 3],
+    /// Object face colours in the output colour space: [kind][face] (kind 0 = box, 1 = bot).
+    faces: [[[u8; 3]; 3]; 2],
+}
+
+/// What a rig's geometry fixes for every frame: the pixels' floor taps, in texels of a given
+/// texel size.
+struct RigTables {
     #[cfg(test)]
     rays: Vec<FloorRay>,
     /// The floor pixels (all pixels after the sky rows) as runs of one level and tap count.
     runs: Vec<FloorRun>,
-    /// Per pixel: the car-frame taps of `rays` (texels of their level), as x0, y0, x1, y1
-    /// arrays (padded by a chunk, so the floor pass reads whole chunks).
+    /// Per pixel: the camera-frame taps of the rays (texels of their level), as x0, y0, x1,
+    /// y1 arrays (padded by a chunk, so the floor pass reads whole chunks).
     taps: [Vec<f32>; 4],
     /// Leading rows that see no floor at all.
     sky_rows: usize,
-    /// The sky shade in the output colour space.
-    sky: [f32; 3],
-    /// Per column: the car-frame left component of its rays (optical component 1), padded
+    /// Per column: the camera-frame left component of its rays (optical component 1), padded
     /// by a chunk.
     col_dy: Vec<f32>,
-    /// Object face colours in the output colour space: [kind][face] (kind 0 = box, 1 = bot).
-    faces: [[[u8; 3]; 3]; 2],
+}
+
+impl RigTables {
+    fn build(cfg: &CameraConfig, cam: &Pinhole, texel: f64, opts: RayOptions) -> Self {
+        let rays = floor_rays(cfg, cam, texel, opts);
+        let sky_rays = rays.iter().take_while(|r| r.count == 0).count();
+        let sky_rows = sky_rays / cfg.width;
+        // A ray misses the floor or not by its row alone (the camera pitches and yaws, but
+        // does not roll).
+        debug_assert!(rays[sky_rows * cfg.width..].iter().all(|r| r.count > 0));
+        let mut runs: Vec<FloorRun> = Vec::new();
+        for (i, ray) in rays.iter().enumerate().skip(sky_rows * cfg.width) {
+            let (level, two) = (ray.level as usize & (LEVELS - 1), ray.count == 2);
+            match runs.last_mut() {
+                Some(run) if run.level == level && run.two == two => run.len += 1,
+                _ => runs.push(FloorRun {
+                    start: i,
+                    len: 1,
+                    level,
+                    two,
+                }),
+            }
+        }
+        let taps = [(0, 0), (0, 1), (1, 0), (1, 1)].map(|(tap, axis)| {
+            let mut v: Vec<f32> = rays.iter().map(|r| r.taps[tap][axis]).collect();
+            v.resize(rays.len() + CHUNK, 0.0);
+            v
+        });
+        let (cx, f) = (cam.cx as f32, cam.f as f32);
+        let mut col_dy: Vec<f32> = (0..cfg.width).map(|col| (cx - (col as f32 + 0.5)) / f).collect();
+        col_dy.resize(cfg.width + CHUNK, 0.0);
+        RigTables {
+            #[cfg(test)]
+            rays,
+            runs,
+            taps,
+            sky_rows,
+            col_dy,
+        }
+    }
 }
 
 /// Consecutive floor pixels (row-major indices `start..start + len`) whose rays share a
@@ -206,9 +290,51 @@ impl CameraRenderer {
     fn with_options(cfg: &CameraConfig, track: &Track, opts: RayOptions) -> Self {
         debug_assert!(cfg.validate().is_ok(), "invalid camera config: {:?}", cfg.validate());
         let rgb = cfg.kind == CameraKind::FrontRgb;
-        let texture = FloorTexture::build(track, rgb);
+        let texture = FloorTexture::build(track, rgb, &FloorColours::default(), FloorTexture::texel_for(track));
         let cam = Pinhole::new(cfg);
-        let rays = floor_rays(cfg, &cam, texture.texel, opts);
+        let rig = RigTables::build(cfg, &cam, texture.texel, opts);
+        Self::assemble(cfg, Arc::new(texture), Arc::new(rig))
+    }
+
+    /// Renderers for every rig of `rigs` (camera configs differing only in pose and field
+    /// of view: `kind`, `width` and `height` are the first one's) over every floor of
+    /// `floors` (a track and its paint), rig-major: renderer `r · floors.len() + f` is rig
+    /// `r` over floor `f`. Each floor's texture and each rig's tables are built once and
+    /// shared, so this costs `rigs + floors` builds, not their product. All textures get the
+    /// texel size of the largest floor, so every rig's taps fit every texture.
+    pub fn variants(rigs: &[CameraConfig], floors: &[(&Track, FloorColours)]) -> Vec<CameraRenderer> {
+        let Some(first) = rigs.first() else {
+            return Vec::new();
+        };
+        let rgb = first.kind == CameraKind::FrontRgb;
+        let texel = floors
+            .iter()
+            .map(|(t, _)| FloorTexture::texel_for(t))
+            .fold(0.0, f64::max);
+        let textures: Vec<Arc<FloorTexture>> = floors
+            .iter()
+            .map(|(track, colours)| Arc::new(FloorTexture::build(track, rgb, colours, texel)))
+            .collect();
+        let mut out = Vec::with_capacity(rigs.len() * floors.len());
+        for rig in rigs {
+            let cfg = CameraConfig {
+                kind: first.kind,
+                width: first.width,
+                height: first.height,
+                ..rig.clone()
+            };
+            debug_assert!(cfg.validate().is_ok(), "invalid camera config: {:?}", cfg.validate());
+            let cam = Pinhole::new(&cfg);
+            let tables = Arc::new(RigTables::build(&cfg, &cam, texel, RayOptions { mipmaps: true }));
+            for texture in &textures {
+                out.push(Self::assemble(&cfg, Arc::clone(texture), Arc::clone(&tables)));
+            }
+        }
+        out
+    }
+
+    fn assemble(cfg: &CameraConfig, texture: Arc<FloorTexture>, rig: Arc<RigTables>) -> Self {
+        let rgb = cfg.kind == CameraKind::FrontRgb;
         let to_out = |c: Rgb| -> [u8; 3] {
             if rgb {
                 c
@@ -219,41 +345,13 @@ impl CameraRenderer {
         let shade = |c: Rgb, k: f32| -> Rgb { c.map(|x| (x as f32 * k).round().min(255.0) as u8) };
         let faces = [BOX_COLOUR, BOT_COLOUR].map(|c| FACE_SHADE.map(|k| to_out(shade(c, k))));
         let sky = to_out(SKY).map(|x| x as f32);
-        let sky_rays = rays.iter().take_while(|r| r.count == 0).count();
-        let sky_rows = sky_rays / cfg.width;
-        // A ray misses the floor or not by its row alone (the camera only pitches).
-        debug_assert!(rays[sky_rows * cfg.width..].iter().all(|r| r.count > 0));
-        let mut runs: Vec<FloorRun> = Vec::new();
-        for (i, ray) in rays.iter().enumerate().skip(sky_rows * cfg.width) {
-            let (level, two) = (ray.level as usize & (LEVELS - 1), ray.count == 2);
-            match runs.last_mut() {
-                Some(run) if run.level == level && run.two == two => run.len += 1,
-                _ => runs.push(FloorRun {
-                    start: i,
-                    len: 1,
-                    level,
-                    two,
-                }),
-            }
-        }
-        let taps = [(0, 0), (0, 1), (1, 0), (1, 1)].map(|(tap, axis)| {
-            let mut v: Vec<f32> = rays.iter().map(|r| r.taps[tap][axis]).collect();
-            v.resize(rays.len() + CHUNK, 0.0);
-            v
-        });
-        let (cx, f) = (cam.cx as f32, cam.f as f32);
-        let mut col_dy: Vec<f32> = (0..cfg.width).map(|col| (cx - (col as f32 + 0.5)) / f).collect();
-        col_dy.resize(cfg.width + CHUNK, 0.0);
         CameraRenderer {
             cfg: cfg.clone(),
-            cam,
-            col_dy,
+            cam: Pinhole::new(cfg),
             texture,
-            sky_rows,
             #[cfg(test)]
-            rays,
-            runs,
-            taps,
+            rays: rig.rays.clone(),
+            rig,
             sky,
             faces,
         }
@@ -274,22 +372,30 @@ impl CameraRenderer {
             self.cfg.image_len(),
             "camera output buffer has the wrong length"
         );
+        // The passes below work in the rig's frame: the car's pose turned by the rig's yaw
+        // (the rays are fixed in that frame). Only the eyes need the car itself.
+        let view = Pose {
+            pos: car.pos,
+            yaw: car.yaw + self.cfg.yaw,
+        };
         match self.cfg.kind {
             CameraKind::Stereo => {
                 let (left, right) = out.split_at_mut(plane);
                 let half = 0.5 * self.cfg.baseline;
-                let eyes = [half, -half].map(|side| car.to_world(Vec2::new(self.cfg.mount_x, side)));
-                self.render_floor_stereo(car, eyes, left, right);
-                self.render_objects(car, eyes[0], objects, &mut [left]);
-                self.render_objects(car, eyes[1], objects, &mut [right]);
+                // The bracket turns about its centre, so the baseline turns with it.
+                let (sin, cos) = self.cfg.yaw.sin_cos();
+                let eyes = [half, -half].map(|side| car.to_world(Vec2::new(self.cfg.mount_x - side * sin, side * cos)));
+                self.render_floor_stereo(&view, eyes, left, right);
+                self.render_objects(&view, eyes[0], objects, &mut [left]);
+                self.render_objects(&view, eyes[1], objects, &mut [right]);
             }
             CameraKind::FrontRgb => {
                 let (r, gb) = out.split_at_mut(plane);
                 let (g, b) = gb.split_at_mut(plane);
                 let eye = car.to_world(Vec2::new(self.cfg.mount_x, 0.0));
                 let mut planes = [r, g, b];
-                self.render_floor_rgb(car, eye, &mut planes);
-                self.render_objects(car, eye, objects, &mut planes);
+                self.render_floor_rgb(&view, eye, &mut planes);
+                self.render_objects(&view, eye, objects, &mut planes);
             }
         }
     }
@@ -310,24 +416,25 @@ impl CameraRenderer {
     }
 
     /// The floor (and sky) of both stereo cameras in one pass over the rays (the cameras'
-    /// rays are the same in the car frame; only the offsets differ).
-    fn render_floor_stereo(&self, car: &Pose, eyes: [Vec2; 2], left: &mut [u8], right: &mut [u8]) {
-        let (s, c) = car.yaw.sin_cos();
+    /// rays are the same in the rig frame; only the offsets differ). `view` is the car's pose
+    /// turned by the rig's yaw, here and in the passes below.
+    fn render_floor_stereo(&self, view: &Pose, eyes: [Vec2; 2], left: &mut [u8], right: &mut [u8]) {
+        let (s, c) = view.yaw.sin_cos();
         let (c, s) = (c as f32, s as f32);
         let offsets = [self.tap_offsets(eyes[0]), self.tap_offsets(eyes[1])];
-        let sky_len = self.sky_rows * self.cfg.width;
+        let sky_len = self.rig.sky_rows * self.cfg.width;
         let sky = to_byte(self.sky[0]);
         left[..sky_len].fill(sky);
         right[..sky_len].fill(sky);
         let mut outs = [left, right];
         let mut shade = [[0.0f32; CHUNK]; 2];
-        for run in &self.runs {
+        for run in &self.rig.runs {
             let lv = &self.texture.levels[run.level];
             let end = run.start + run.len;
             for at in (run.start..end).step_by(CHUNK) {
                 let n = CHUNK.min(end - at);
                 let taps = |k: usize| -> &[f32; CHUNK] {
-                    let Some(t) = self.taps[k].get(at..at + CHUNK).and_then(|t| t.try_into().ok()) else {
+                    let Some(t) = self.rig.taps[k].get(at..at + CHUNK).and_then(|t| t.try_into().ok()) else {
                         unreachable!("the tap arrays are padded by a chunk")
                     };
                     t
@@ -354,16 +461,16 @@ impl CameraRenderer {
     }
 
     /// The floor (and sky) of the RGB camera at `eye`.
-    fn render_floor_rgb(&self, car: &Pose, eye: Vec2, planes: &mut [&mut [u8]; 3]) {
-        let (s, c) = car.yaw.sin_cos();
+    fn render_floor_rgb(&self, view: &Pose, eye: Vec2, planes: &mut [&mut [u8]; 3]) {
+        let (s, c) = view.yaw.sin_cos();
         let (c, s) = (c as f32, s as f32);
         let offsets = self.tap_offsets(eye);
-        let sky_len = self.sky_rows * self.cfg.width;
+        let sky_len = self.rig.sky_rows * self.cfg.width;
         for (plane, &value) in planes.iter_mut().zip(&self.sky) {
             plane[..sky_len].fill(to_byte(value));
         }
         let [r, g, b] = planes;
-        for run in &self.runs {
+        for run in &self.rig.runs {
             let range = run.start..run.start + run.len;
             let lv = &self.texture.levels[run.level];
             let o = offsets[run.level];
@@ -374,7 +481,7 @@ impl CameraRenderer {
                 .zip(b[range.clone()].iter_mut())
                 .zip(range);
             for (((r, g), b), i) in pixels {
-                let t = self.taps.each_ref().map(|v| v[i]);
+                let t = self.rig.taps.each_ref().map(|v| v[i]);
                 let p = tap(t[0], t[1]);
                 let v = if run.two {
                     let q = tap(t[2], t[3]);
@@ -390,7 +497,7 @@ impl CameraRenderer {
     /// Culls and prepares the objects for the camera at `eye`; returns how many are drawn.
     fn prepare(
         &self,
-        car: &Pose,
+        view: &Pose,
         eye: Vec2,
         objects: &[SceneObject],
         out: &mut [PreparedObject; MAX_DRAWN_OBJECTS],
@@ -409,8 +516,8 @@ impl CameraRenderer {
                 continue;
             }
             // Screen rectangle from the 8 corners, in the camera's (forward, left, up) axes.
-            let centre = rel.rotate(-car.yaw);
-            let rot = obj.pose.yaw - car.yaw;
+            let centre = rel.rotate(-view.yaw);
+            let rot = obj.pose.yaw - view.yaw;
             let (mut umin, mut umax, mut vmin, mut vmax) =
                 (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
             let (mut ahead, mut near) = (0, false);
@@ -486,7 +593,7 @@ impl CameraRenderer {
 
     fn render_objects<const C: usize>(
         &self,
-        car: &Pose,
+        view: &Pose,
         eye: Vec2,
         objects: &[SceneObject],
         planes: &mut [&mut [u8]; C],
@@ -495,7 +602,7 @@ impl CameraRenderer {
             return;
         }
         let mut prepared = [PreparedObject::default(); MAX_DRAWN_OBJECTS];
-        let n = self.prepare(car, eye, objects, &mut prepared);
+        let n = self.prepare(view, eye, objects, &mut prepared);
         let prepared = &prepared[..n];
         if prepared.is_empty() {
             return;
@@ -513,7 +620,7 @@ impl CameraRenderer {
         let mut hit = [0u8; MAX_WIDTH + CHUNK];
         let palette: [[u8; 3]; 6] = [0, 1, 2, 3, 4, 5].map(|k| self.faces[k / 3][k % 3]);
         for row in row_lo..row_hi {
-            // Ray direction (forward, left, up) in the car frame, optical component 1: the
+            // Ray direction (forward, left, up) in the rig frame, optical component 1: the
             // forward and up parts depend on the row only, so the floor depth does too.
             let up_c = (cy - (row as f32 + 0.5)) / f;
             let dx = cos_p + sin_p * up_c;
@@ -530,7 +637,7 @@ impl CameraRenderer {
                 (lo, hi) = (lo.min(first), hi.max(end));
                 let code = 1 + 3 * obj.kind as u8;
                 for start in (first..end).step_by(CHUNK) {
-                    let Some(dys) = self.col_dy.get(start..start + CHUNK) else {
+                    let Some(dys) = self.rig.col_dy.get(start..start + CHUNK) else {
                         unreachable!("col_dy is padded by a chunk")
                     };
                     let depth = &mut depth[start..start + CHUNK];

@@ -1,6 +1,7 @@
 //! The floor texture: colours, the exact top-down classification of the track, and the
 //! packed mip pyramid the floor pass samples.
 
+use super::FloorColours;
 use crate::geometry::Vec2;
 use crate::track::Track;
 
@@ -229,11 +230,20 @@ pub(super) const CLASS_BORDER: u8 = 2;
 pub(super) const CLASS_DASH: u8 = 3;
 
 impl FloorTexture {
-    pub(super) fn build(track: &Track, rgb: bool) -> Self {
+    /// The level-0 texel size for `track`: [`TEXEL`], or coarser for a track too big for
+    /// [`MAX_TEXELS`] texels a side.
+    pub(super) fn texel_for(track: &Track) -> f64 {
         let (lo, hi) = track.bounds();
         let lo = Vec2::new(lo.x - MARGIN, lo.y - MARGIN);
         let span = (hi.x - lo.x + MARGIN).max(hi.y - lo.y + MARGIN);
-        let texel = TEXEL.max(span / MAX_TEXELS as f64);
+        TEXEL.max(span / MAX_TEXELS as f64)
+    }
+
+    /// The texture of `track` painted in `colours`, with level-0 texels of `texel` m (at
+    /// least [`FloorTexture::texel_for`] of the track, or the texture exceeds its size cap).
+    pub(super) fn build(track: &Track, rgb: bool, colours: &FloorColours, texel: f64) -> Self {
+        let (lo, hi) = track.bounds();
+        let lo = Vec2::new(lo.x - MARGIN, lo.y - MARGIN);
         // Level-0 sizes are a multiple of 2^(LEVELS-1) so every level halves exactly.
         let align = 1usize << (LEVELS - 1);
         let round_up = |len: f64| ((len / texel).ceil() as usize).div_ceil(align) * align;
@@ -247,7 +257,7 @@ impl FloorTexture {
             h0 * SUPERSAMPLE,
         );
 
-        let palette: [Rgb; 4] = [FLOOR, ROAD, BORDER, DASH];
+        let palette: [Rgb; 4] = [colours.floor, colours.road, colours.border, colours.dash];
         let stride = if rgb { 4 } else { 1 };
         let colour = |class: u8| -> [u32; 3] {
             let c = palette[class as usize];

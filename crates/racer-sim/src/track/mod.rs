@@ -512,6 +512,33 @@ impl Track {
         )
     }
 
+    /// This track with the road `scale` times as wide: every border point moved along its
+    /// row's centre-to-border segment (lanes follow, being the midpoints). The result passes
+    /// the same checks as a loaded file, so a scale that makes the borders cross or the road
+    /// too narrow is an error, not a broken track.
+    pub fn with_width_scale(&self, scale: f64) -> Result<Track, TrackError> {
+        let file = format!("{} with the road {scale}× as wide", self.name);
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(invalid(&file, "the width scale must be a positive number"));
+        }
+        let (c, i, o) = (self.center.points(), self.inner.points(), self.outer.points());
+        let rows = (0..c.len())
+            .map(|k| {
+                let inner = c[k].lerp(i[k], scale);
+                let outer = c[k].lerp(o[k], scale);
+                [c[k].x, c[k].y, inner.x, inner.y, outer.x, outer.y]
+            })
+            .collect();
+        // The lines are already sanitised; keeping every row keeps the waypoint indices.
+        let opts = LoadOptions {
+            sanitize_waypoints: false,
+        };
+        let mut track = Track::from_rows(&self.name, &file, rows, opts)?;
+        track.reversed = self.reversed;
+        track.file_rows = self.file_rows;
+        Ok(track)
+    }
+
     pub fn name(&self) -> &str {
         &self.name
     }
