@@ -31,7 +31,8 @@
 //!
 //! racer's own options (no simapp key): `max_steps` (100 000), `immobilized_steps` (15),
 //! `immobilized_distance` (0.0003 m), `step_seconds` (1/15), `sanitize_waypoints` (true),
-//! `reward_function` (`time_trial`), and the `[car]`, `[lidar]`, `[camera]` tables.
+//! `reward_function` (`time_trial`), and the `[car]`, `[lidar]`, `[camera]` and
+//! `[randomization]` tables (the last all off by default; see [`crate::randomization`]).
 //! `[car] model` is `"kinematic"` (default: no slip) or `"dynamic"` (tyre slip and a grip
 //! limit, with the keys `mass`, `yaw_inertia`, `cg_x`, `friction`, `cornering_stiffness`,
 //! `dynamic_substeps`; see `car/dynamic.rs`).
@@ -41,6 +42,7 @@ use crate::camera::{CameraConfig, CameraKind};
 use crate::car::{CarModel, CarParams, DynamicParams};
 use crate::lidar::{LidarLayout, LidarParams};
 use crate::objects::{BotParams, Lane, ObstacleParams};
+pub use crate::randomization::RandomizationConfig;
 use crate::reward::{is_reward_file, REWARD_FUNCTIONS};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -305,6 +307,8 @@ pub struct EnvConfig {
     pub car: CarConfig,
     pub lidar: LidarConfig,
     pub camera: CameraTomlConfig,
+    /// Per-episode domain randomisation; every key off by default.
+    pub randomization: RandomizationConfig,
 }
 
 impl Default for EnvConfig {
@@ -343,6 +347,7 @@ impl Default for EnvConfig {
             car: CarConfig::default(),
             lidar: LidarConfig::default(),
             camera: CameraTomlConfig::default(),
+            randomization: RandomizationConfig::default(),
         }
     }
 }
@@ -583,6 +588,7 @@ impl EnvConfig {
         if let Some(cam) = self.camera_config() {
             cam.validate().map_err(|m| bad("camera", m))?;
         }
+        self.randomization.validate(self.camera_config().as_ref())?;
         self.obstacle_params()?.validate().map_err(|m| bad("obstacles", m))?;
         self.bot_params().validate().map_err(|m| bad("bot cars", m))?;
         Ok(())

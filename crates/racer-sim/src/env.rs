@@ -13,7 +13,7 @@
 //!   RUN step, so a lap's time is its number of RUN steps × 1/15 s.
 
 use crate::action::{ActionError, ActionSpace, Command};
-use crate::camera::{CameraConfig, CameraRenderer};
+use crate::camera::{CameraConfig, CameraRenderer, FloorColours};
 use crate::car::{CarParams, CarState};
 use crate::config::{ConfigError, EnvConfig, Sensor};
 use crate::episode::EpisodeStatus;
@@ -21,10 +21,11 @@ use crate::geometry::{OrientedRect, Pose, Vec2};
 use crate::lidar::{Lidar, LidarParams};
 use crate::objects::{BotParams, Collision, Lane, ObstacleParams, World};
 use crate::params::{compute_progress, RewardParams};
+use crate::randomization::{image_lut, jitter_image, noisy_speed, perturb_lidar, EpisodeRandomization, Plan};
 use crate::reward::{reward_factory, RewardError, RewardFactory, RewardFn, RewardInput};
 use crate::track::{find_prev_next, LoadOptions, Track, TrackError};
 use crate::vector::{ObsDtype, ObsSpec};
-use rand::SeedableRng;
+use rand::{RngCore, SeedableRng};
 use rand_pcg::Pcg64;
 use std::sync::Arc;
 
@@ -63,12 +64,20 @@ const CLOSEST_OBJ_GAP: f64 = 1.0;
 
 /// Everything that does not change between steps or episodes, shared by all envs of a
 /// [`crate::vec_env::VecEnv`]: the tracks in both directions, the camera's pre-computed
-/// rays and texture, the LiDAR beam table, the observation layout.
+/// rays and texture, the LiDAR beam table, the observation layout, and the variants
+/// `[randomization]` picks from.
 pub struct EnvShared {
     cfg: EnvConfig,
     /// `[forward, reversed]`.
     tracks: [Track; 2],
-    camera: Option<(CameraConfig, CameraRenderer)>,
+    /// The camera config of the observation layout, and a renderer per camera rig and floor
+    /// (rig-major; one renderer without `[randomization]` variants).
+    camera: Option<(CameraConfig, Vec<CameraRenderer>)>,
+    /// `[forward, reversed]` per floor variant when the road width is randomised (else
+    /// empty: every episode drives `tracks`).
+    track_variants: Vec<[Track; 2]>,
+    /// `[randomization]`, worked out for the episodes and steps.
+    plan: Plan,
     lidar: Option<Lidar>,
     sector_lidar: bool,
     sector_clip: f32,
@@ -105,10 +114,42 @@ impl EnvShared {
         };
         let forward = Track::resolve(&cfg.world_name, opts)?;
         let reversed = forward.reversed();
+        let dr = &cfg.randomization;
+        let floors = dr.floors();
+        let track_variants = if dr.track_width > 0.0 {
+            floors
+                .iter()
+                .map(|&(scale, _)| {
+                    let wide = forward.with_width_scale(scale).map_err(|e| ConfigError::Invalid {
+                        field: "randomization.track_width".into(),
+                        message: format!("{} of jitter is too much for this track: {e}", dr.track_width),
+                    })?;
+                    let back = wide.reversed();
+                    Ok([wide, back])
+                })
+                .collect::<Result<Vec<_>, ConfigError>>()?
+        } else {
+            Vec::new()
+        };
+        let mut rigs = 0;
         let camera = cfg.camera_config().map(|c| {
-            let r = CameraRenderer::new(&c, &forward);
-            (c, r)
+            let jittered = dr.camera_rigs(&c);
+            rigs = jittered.len();
+            let renderers = if jittered.is_empty() && floors.is_empty() {
+                vec![CameraRenderer::new(&c, &forward)]
+            } else {
+                let rigs = if jittered.is_empty() { vec![c.clone()] } else { jittered };
+                let surfaces: Vec<(&Track, FloorColours)> = if floors.is_empty() {
+                    vec![(&forward, FloorColours::default())]
+                } else {
+                    let track = |i: usize| track_variants.get(i).map_or(&forward, |t: &[Track; 2]| &t[0]);
+                    floors.iter().enumerate().map(|(i, f)| (track(i), f.1)).collect()
+                };
+                CameraRenderer::variants(&rigs, &surfaces)
+            };
+            (c, renderers)
         });
+        let plan = Plan::new(dr, rigs, floors.iter().map(|f| f.0).collect());
         let lidar_params: LidarParams = cfg.lidar_params()?;
         let wants_lidar = cfg.sensor.contains(&Sensor::Lidar) || cfg.sensor.contains(&Sensor::SectorLidar);
         let lidar = wants_lidar.then(|| Lidar::new(lidar_params.clone()));
@@ -154,6 +195,8 @@ impl EnvShared {
             cfg: cfg.clone(),
             tracks: [forward, reversed],
             camera,
+            track_variants,
+            plan,
             lidar,
             sector_lidar,
             sector_clip: cfg.lidar.sector_clip as f32,
@@ -180,9 +223,15 @@ impl EnvShared {
     pub fn car_params(&self) -> &CarParams {
         &self.car
     }
-    /// The track in one direction.
+    /// The track in one direction, as the file has it (an episode may drive a variant of
+    /// it: [`RacerEnv::track`]).
     pub fn track(&self, reversed: bool) -> &Track {
         &self.tracks[reversed as usize]
+    }
+
+    /// The track of floor variant `floor` in one direction.
+    fn episode_track(&self, floor: usize, reversed: bool) -> &Track {
+        &self.track_variants.get(floor).unwrap_or(&self.tracks)[reversed as usize]
     }
 }
 
@@ -254,6 +303,11 @@ pub struct RacerEnv {
     lidar_ranges: Vec<f32>,
     object_order: Vec<(f64, usize)>,
     object_ndists: Vec<f64>,
+    /// This episode's `[randomization]` draws, its brightness/contrast map, and the car
+    /// it drives (`[car]` with the drawn lags).
+    random: EpisodeRandomization,
+    image_lut: [f32; 256],
+    car_params: CarParams,
 }
 
 impl RacerEnv {
@@ -291,6 +345,17 @@ impl RacerEnv {
             lidar_ranges: vec![0.0; beams],
             object_order: Vec::new(),
             object_ndists: Vec::new(),
+            random: EpisodeRandomization {
+                camera_rig: 0,
+                floor: 0,
+                track_width_scale: 1.0,
+                brightness: 0.0,
+                contrast: 1.0,
+                speed_time_constant: shared.car.speed_time_constant,
+                steering_time_constant: shared.car.steering_time_constant,
+            },
+            image_lut: std::array::from_fn(|v| v as f32),
+            car_params: shared.car.clone(),
             shared,
         }
     }
@@ -326,9 +391,23 @@ impl RacerEnv {
     pub fn status(&self) -> EpisodeStatus {
         self.status
     }
-    /// The track of the current episode's direction.
+    /// The track of the current episode: its direction, and its road width when
+    /// `[randomization] track_width` varies it.
     pub fn track(&self) -> &Track {
-        self.shared.track(self.reversed)
+        self.shared.episode_track(self.random.floor, self.reversed)
+    }
+    /// What `[randomization]` drew for the current episode.
+    pub fn randomization(&self) -> &EpisodeRandomization {
+        &self.random
+    }
+    /// The camera of the current episode (its pose varies with `[randomization]`).
+    pub fn camera_config(&self) -> Option<&CameraConfig> {
+        let (_, renderers) = self.shared.camera.as_ref()?;
+        renderers.get(self.camera_index()).map(CameraRenderer::config)
+    }
+    /// The renderer of the current episode's camera rig and floor.
+    fn camera_index(&self) -> usize {
+        self.random.camera_rig * self.shared.plan.floor_scales.len().max(1) + self.random.floor
     }
     /// Episodes finished so far.
     pub fn episode_index(&self) -> u64 {
@@ -346,7 +425,16 @@ impl RacerEnv {
     /// Starts a new episode and runs its prepare step; writes the observation.
     pub fn reset(&mut self, obs_f32: &mut [f32], obs_u8: &mut [u8]) {
         let shared = Arc::clone(&self.shared);
-        let track = shared.track(self.reversed);
+        let car = &shared.car;
+        self.random = shared
+            .plan
+            .draw(&mut self.rng, car.speed_time_constant, car.steering_time_constant);
+        self.car_params.speed_time_constant = self.random.speed_time_constant;
+        self.car_params.steering_time_constant = self.random.steering_time_constant;
+        if shared.plan.image_on() {
+            self.image_lut = image_lut(&self.random);
+        }
+        let track = shared.episode_track(self.random.floor, self.reversed);
         self.world.reset(track, &mut self.rng);
         let s0 = self.start_ndist * track.length();
         let center = track.center();
@@ -405,12 +493,22 @@ impl RacerEnv {
     pub fn advance(&mut self, command: Command, obs_f32: &mut [f32], obs_u8: &mut [u8]) {
         let shared = Arc::clone(&self.shared);
         let cfg = &shared.cfg;
-        let track = shared.track(self.reversed);
+        let track = shared.episode_track(self.random.floor, self.reversed);
         self.before_step = (self.car.pose, self.params.progress);
         self.command = command;
-        let (steer, speed) = shared.car.clip_command(command.steering_angle_deg, command.speed);
+        let (steer, mut speed) = shared.car.clip_command(command.steering_angle_deg, command.speed);
+        if shared.plan.speed_noise > 0.0 {
+            let car = &shared.car;
+            speed = noisy_speed(
+                speed,
+                shared.plan.speed_noise,
+                car.min_speed,
+                car.max_speed,
+                &mut self.rng,
+            );
+        }
         let dt = cfg.step_seconds;
-        self.car.advance(&shared.car, steer, speed, dt);
+        self.car.advance(&self.car_params, steer, speed, dt);
         self.steps += 1;
         self.sim_time += dt;
         self.world.advance(track, self.sim_time);
@@ -517,7 +615,7 @@ impl RacerEnv {
     pub fn race_reset(&mut self, penalty_seconds: f64, obs_f32: &mut [f32], obs_u8: &mut [u8]) {
         const RESET_BEHIND_DIST: f64 = 1.0;
         let shared = Arc::clone(&self.shared);
-        let track = shared.track(self.reversed);
+        let track = shared.episode_track(self.random.floor, self.reversed);
         let center = track.center();
         let lanes = [track.inner_lane(), track.outer_lane()];
         let obstacle = (self.status == EpisodeStatus::Crashed)
@@ -570,7 +668,7 @@ impl RacerEnv {
     /// a check of the geometry against the simapp's formulas.
     pub fn probe(&mut self, pose: Pose) -> &RewardParams {
         let shared = Arc::clone(&self.shared);
-        let track = shared.track(self.reversed);
+        let track = shared.episode_track(self.random.floor, self.reversed);
         self.car = CarState::at_rest(pose);
         self.start_ndist = 0.0;
         self.prev_progress = 0.0;
@@ -623,7 +721,7 @@ impl RacerEnv {
     /// Recomputes the reward parameters for the car's current pose.
     fn update_params(&mut self, crashed: bool, all_on: bool, off: bool) {
         let shared = &*self.shared;
-        let track = shared.track(self.reversed);
+        let track = shared.episode_track(self.random.floor, self.reversed);
         let pose = self.car.pose;
         let mp = shared.car.model_point(&pose);
         let loc = track.locate(mp);
@@ -708,6 +806,19 @@ impl RacerEnv {
                 &mut self.rng,
                 &mut self.lidar_ranges,
             );
+            let plan = &shared.plan;
+            if plan.lidar_on() {
+                let p = lidar.params();
+                let (lo, hi) = (p.min_range as f32, p.max_range as f32);
+                perturb_lidar(
+                    &mut self.lidar_ranges,
+                    plan.lidar_noise,
+                    plan.lidar_dropout,
+                    lo,
+                    hi,
+                    &mut self.rng,
+                );
+            }
             if shared.sector_lidar {
                 Lidar::sectors(&self.lidar_ranges, 8, shared.sector_clip, &mut obs_f32[off..off + 8]);
             } else {
@@ -715,12 +826,15 @@ impl RacerEnv {
                 obs_f32[off..off + n].copy_from_slice(&self.lidar_ranges);
             }
         }
-        if let (Some((cfg, renderer)), Some(off)) = (&shared.camera, shared.camera_offset) {
-            renderer.render(
-                &self.car.pose,
-                self.world.objects(),
-                &mut obs_u8[off..off + cfg.image_len()],
-            );
+        if let (Some((cfg, renderers)), Some(off)) = (&shared.camera, shared.camera_offset) {
+            let image = &mut obs_u8[off..off + cfg.image_len()];
+            let renderer = &renderers[self.camera_index()];
+            renderer.render(&self.car.pose, self.world.objects(), image);
+            let plan = &shared.plan;
+            if plan.image_on() {
+                let key = if plan.pixel_noise > 0.0 { self.rng.next_u64() } else { 0 };
+                jitter_image(image, &self.image_lut, plan.pixel_noise, key);
+            }
         }
     }
 }

@@ -18,6 +18,7 @@
 //! - [`params`]: the AWS reward-function parameters and the progress formula.
 //! - [`reward`]: reward functions over the parameters (the paper's three), by name.
 //! - [`episode`]: episode statuses and terminated/truncated.
+//! - [`randomization`]: per-episode domain randomisation (`[randomization]`; off by default).
 //! - [`vector`]: the vectorised environment interface learners consume.
 pub mod action;
 pub mod camera;
@@ -30,6 +31,7 @@ pub mod geometry;
 pub mod lidar;
 pub mod objects;
 pub mod params;
+pub mod randomization;
 pub mod reward;
 pub mod scene;
 pub mod trace;

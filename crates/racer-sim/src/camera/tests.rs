@@ -314,6 +314,50 @@ fn rendering_is_deterministic() {
     assert_eq!(render(&r, &car, &objects), render(&r, &car, &objects));
 }
 
+/// A rig turned by ψ sees what an unturned rig sees from a car turned by ψ about the rig's
+/// centre: the floor and the objects, in both rigs (measured: bit for bit).
+#[test]
+fn rig_yaw_is_a_turn_of_the_view() {
+    let t = wide();
+    let psi = 0.15;
+    for kind in [CameraKind::Stereo, CameraKind::FrontRgb] {
+        let straight = CameraConfig {
+            kind,
+            ..CameraConfig::default()
+        };
+        let turned = CameraConfig {
+            yaw: psi,
+            ..straight.clone()
+        };
+        let car = car_at(&t, 5.0);
+        let objects = [
+            object_at(ObjectKind::Box, &car, 1.2, 0.2, 0.3),
+            object_at(ObjectKind::BotCar, &car, 2.5, -0.3, -0.2),
+        ];
+        // The car turned about the rig's centre (mount_x ahead of base_link).
+        let centre = car.to_world(Vec2::new(straight.mount_x, 0.0));
+        let yaw = car.yaw + psi;
+        let back = Vec2::new(straight.mount_x, 0.0).rotate(yaw);
+        let car_turned = Pose::new(centre.x - back.x, centre.y - back.y, yaw);
+        let variants = CameraRenderer::variants(&[straight.clone(), turned], &[(&t, FloorColours::default())]);
+        let a = render(&variants[1], &car, &objects);
+        let b = render(&variants[0], &car_turned, &objects);
+        assert!(a == b, "{kind:?}: the turned rig and the turned car see differently");
+        // And the turn shows: the unturned rig on the unturned car sees otherwise.
+        let c = render(&variants[0], &car, &objects);
+        assert!(
+            a.iter().zip(&c).filter(|(x, y)| x != y).count() * 10 > a.len(),
+            "{kind:?}"
+        );
+        // The variants renderer without jitter is the plain renderer.
+        assert_eq!(
+            c,
+            render(&CameraRenderer::new(&straight, &t), &car, &objects),
+            "{kind:?}"
+        );
+    }
+}
+
 /// Writes raw renders of a fixed set of scenes to `$CAMERA_DUMP` (for comparing two
 /// versions of the renderer byte by byte): `CAMERA_DUMP=/tmp/a.bin cargo test -p racer-sim
 /// --release camera::tests::dump_raw -- --ignored`.
