@@ -58,6 +58,21 @@ fn initial_start(cfg: &EnvConfig, index: usize, count: usize) -> (f64, bool) {
     (start, reversed)
 }
 
+/// About the largest width scale in [1, `failing`] that `track` takes (bisection; the
+/// error path only, a few dozen track builds).
+fn widest_scale(track: &Track, failing: f64) -> f64 {
+    let (mut ok, mut bad) = (1.0, failing);
+    for _ in 0..10 {
+        let mid = 0.5 * (ok + bad);
+        if track.with_width_scale(mid).is_ok() {
+            ok = mid;
+        } else {
+            bad = mid;
+        }
+    }
+    ok
+}
+
 /// `CLOSEST_OBJ_GAP`: an object this close (along the centreline) to the start moves the
 /// car's start to the other lane.
 const CLOSEST_OBJ_GAP: f64 = 1.0;
@@ -120,9 +135,21 @@ impl EnvShared {
             floors
                 .iter()
                 .map(|&(scale, _)| {
-                    let wide = forward.with_width_scale(scale).map_err(|e| ConfigError::Invalid {
-                        field: "randomization.track_width".into(),
-                        message: format!("{} of jitter is too much for this track: {e}", dr.track_width),
+                    let wide = forward.with_width_scale(scale).map_err(|e| {
+                        // Widening is what usually fails (an inner border's zig-zag in a
+                        // tight bend folds over), so say how far this track can go.
+                        let limit = if scale > 1.0 {
+                            format!(
+                                " (this track's borders stay valid up to about {:.3}× wide)",
+                                widest_scale(&forward, scale)
+                            )
+                        } else {
+                            String::new()
+                        };
+                        ConfigError::Invalid {
+                            field: "randomization.track_width".into(),
+                            message: format!("{} is too much for this track{limit}: {e}", dr.track_width),
+                        }
                     })?;
                     let back = wide.reversed();
                     Ok([wide, back])

@@ -16,14 +16,16 @@
 //!   the contrast factor and the extra actuator lag;
 //! - at each step: the pixel noise, the LiDAR noise and dropped beams, the speed noise.
 //!
-//! **Variants.** A camera pose or field of view changes every pixel's precomputed floor ray
-//! (`CameraRenderer::new`, about a millisecond), and a road width or floor paint changes the
-//! floor texture and the on-road grid (tens of ms). Rebuilding them every episode would cost
-//! more than a short episode's steps, so the env builds `variants` camera rigs and `variants`
-//! floors once (from fixed seeds: the same config always gets the same variants) and each
-//! episode picks a rig and a floor independently, `variants²` combinations in all. The
-//! drawn values are therefore a fixed sample of the configured ranges, not a fresh draw per
-//! episode.
+//! **Variants.** A camera pose or field of view changes every pixel's precomputed floor ray,
+//! and a road width or floor paint changes the floor texture and the on-road grid. Measured
+//! on reInvent2019_wide at 160×120 (release build, a loaded 2-core machine, so upper
+//! bounds): 1.4 ms per rig's ray tables, 34 ms per floor texture, 8 ms per widened track in
+//! both directions. Rebuilt every episode that would rival a short episode's steps, so the
+//! env builds `variants` camera rigs and `variants` floors once (from fixed seeds: the same
+//! config always gets the same variants), sharing textures and ray tables between them, and
+//! each episode picks a rig and a floor independently: `variants²` combinations for the
+//! memory of `2 × variants`. The pose, width and paint values are therefore a fixed sample
+//! of the configured ranges, not a fresh draw per episode.
 
 use crate::camera::{CameraConfig, FloorColours};
 use crate::config::ConfigError;
@@ -69,7 +71,13 @@ pub struct RandomizationConfig {
     /// Road width jitter, relative, per floor variant: both borders move along each
     /// waypoint row's centre-to-border segment by a factor in [1 − w, 1 + w], for the
     /// on-road test, the lanes (start positions, obstacles, bots), `track_width` and what the
-    /// camera draws alike.
+    /// camera draws alike. Every track racer reads has both borders (rows of centre, inner
+    /// and outer points), so this always applies. A widened inner border can fold over
+    /// itself in a tight bend (measured on the built-in tracks: from 1.008× on LGSWide and
+    /// 1.045× on Vegas_track to 1.14× on reInvent2019_wide and 1.37× on reInvent2019_track;
+    /// narrowing is fine to about 0.3×), and a narrowed road can fall below the 0.3 m
+    /// minimum: building the env then fails with an error naming this key (and, for
+    /// widening, the track's limit).
     pub track_width: f64,
     /// LiDAR range noise σ, m, per beam per step, on beams that see something (on top of
     /// `[lidar] noise_std`; a no-return stays exactly the max range).

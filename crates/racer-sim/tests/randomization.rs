@@ -399,4 +399,27 @@ fn a_road_width_the_track_cannot_take_is_an_error() {
     let e = e.expect("too narrow");
     assert!(e.contains("randomization.track_width") && e.contains("wide"), "{e}");
     ok.unwrap();
+    // Widening reInvent2019_wide's hairpin folds its inner border beyond about 1.14×.
+    let e = EnvShared::new(&with("track_width", 0.3))
+        .err()
+        .expect("too wide")
+        .to_string();
+    assert!(
+        e.contains("randomization.track_width") && e.contains("up to about 1.14"),
+        "{e}"
+    );
+}
+
+#[test]
+fn the_shipped_config_builds_on_the_project_tracks() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/randomization.toml");
+    let cfg = EnvConfig::from_toml_file(&path).unwrap();
+    assert!(cfg.randomization.is_active());
+    for track in ["reInvent2019_wide", "reInvent2019_track", "Vegas_track"] {
+        let cfg = EnvConfig {
+            world_name: track.into(),
+            ..cfg.clone()
+        };
+        EnvShared::new(&cfg).unwrap_or_else(|e| panic!("{track}: {e}"));
+    }
 }
