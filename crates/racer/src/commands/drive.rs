@@ -1,7 +1,9 @@
-//! `racer drive`: one lap with the scripted driver, with a trace and pictures.
+//! `racer drive`: one lap with the scripted driver, with a trace and pictures; or, with
+//! `--frames-sheet N`, a sheet of N episodes' first camera frames (to see what
+//! `[randomization]` does to them).
 
 use super::{load_env_config, parse_race_type};
-use crate::pictures::{write_camera_png, write_topdown_png};
+use crate::pictures::{camera_rgb, write_camera_png, write_rgb_png, write_topdown_png};
 use anyhow::Context;
 use racer_sim::config::RaceType;
 use racer_sim::driver::PurePursuit;
@@ -36,7 +38,14 @@ pub struct DriveArgs {
     /// Give up after this many steps.
     #[arg(long, default_value_t = 20_000)]
     max_steps: u64,
+    /// Instead of driving: reset N episodes (1-64) and write one picture of each episode's
+    /// first camera frame, `frames_sheet.png` (the config's `[randomization]` varies them).
+    #[arg(long, value_name = "N")]
+    frames_sheet: Option<usize>,
 }
+
+/// Most frames `--frames-sheet` puts on one picture.
+const MAX_SHEET_FRAMES: usize = 64;
 
 pub fn run(args: DriveArgs) -> anyhow::Result<()> {
     if args.max_steps == 0 {
@@ -52,6 +61,9 @@ pub fn run(args: DriveArgs) -> anyhow::Result<()> {
     let spec = shared.obs_spec().clone();
     let mut f = vec![0.0; spec.f32_len];
     let mut u = vec![0u8; spec.u8_len];
+    if let Some(n) = args.frames_sheet {
+        return write_frames_sheet(&mut env, n, &args.out);
+    }
     env.reset(&mut f, &mut u);
     let cam = shared
         .obs_spec()
@@ -158,5 +170,50 @@ pub fn run(args: DriveArgs) -> anyhow::Result<()> {
         None => println!("stopped after {} steps at progress {:.1} %", p.steps, p.progress),
     }
     println!("wrote {}", written.join(", "));
+    Ok(())
+}
+
+/// `--frames-sheet N`: N resets, each episode's first frame (the prepare step's observation)
+/// side by side in a grid, 2× enlarged, written to `out/frames_sheet.png`.
+fn write_frames_sheet(env: &mut RacerEnv, n: usize, out: &std::path::Path) -> anyhow::Result<()> {
+    if !(1..=MAX_SHEET_FRAMES).contains(&n) {
+        anyhow::bail!("--frames-sheet must be between 1 and {MAX_SHEET_FRAMES}, got {n}");
+    }
+    let shared = env.shared().clone();
+    let Some(cam) = shared.config().camera_config() else {
+        anyhow::bail!("--frames-sheet needs a camera sensor (STEREO_CAMERAS or FRONT_FACING_CAMERA) in the config");
+    };
+    let spec = shared.obs_spec();
+    let off = spec
+        .parts
+        .iter()
+        .find(|p| p.dtype == racer_sim::vector::ObsDtype::U8)
+        .map_or(0, |p| p.offset);
+    let (mut f, mut u) = (vec![0.0; spec.f32_len], vec![0u8; spec.u8_len]);
+    // Stereo frames are two images wide: two to a row keeps the sheet about square.
+    let cols = n.min(if cam.channels() == 2 { 2 } else { 4 });
+    let rows = n.div_ceil(cols);
+    let gap = 16;
+    let mut tiles = Vec::with_capacity(n);
+    for _ in 0..n {
+        env.reset(&mut f, &mut u);
+        tiles.push(camera_rgb(&cam, &u[off..off + cam.image_len()], 2));
+    }
+    let (tw, th) = (tiles[0].0, tiles[0].1);
+    let (w, h) = (cols * tw + (cols - 1) * gap, rows * th + (rows - 1) * gap);
+    let mut sheet = vec![255u8; w * h * 3];
+    for (i, (_, _, px)) in tiles.iter().enumerate() {
+        let (x0, y0) = ((i % cols) * (tw + gap), (i / cols) * (th + gap));
+        for y in 0..th {
+            let dst = ((y0 + y) * w + x0) * 3;
+            sheet[dst..dst + tw * 3].copy_from_slice(&px[y * tw * 3..(y + 1) * tw * 3]);
+        }
+    }
+    let path = out.join("frames_sheet.png");
+    write_rgb_png(&path, w, h, &sheet)?;
+    println!(
+        "wrote {} ({n} episodes' first frames, left to right, top to bottom)",
+        path.display()
+    );
     Ok(())
 }
