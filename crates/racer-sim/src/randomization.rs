@@ -2,10 +2,13 @@
 //!
 //! A policy trained in one exact simulator learns its quirks: the camera's exact pose, the
 //! floor's exact shades, a noiseless LiDAR, an actuator that always lags the same. Drawing
-//! these anew every episode (Tobin et al. 2017, "Domain randomization for transferring deep
-//! neural networks from simulation to the real world"; the DeepRacer sim-to-real study of
-//! Balaji et al. 2020 randomised lighting and textures the same way) makes it learn what
-//! holds across them.
+//! these anew every episode makes it learn what holds across them: Tobin et al. 2017
+//! ("Domain randomization for transferring deep neural networks from simulation to the
+//! real world": textures, lighting, camera pose and field of view, pixel noise) and Peng et
+//! al. 2018 ("Sim-to-real transfer of robotic control with dynamics randomization":
+//! actuator and latency parameters). The DeepRacer simapp itself randomises only the start
+//! position, and its paper (Balaji et al. 2020) narrows the perception gap with greyscale
+//! images and a shallow network instead.
 //!
 //! Every key is off (0) by default, and an option that is off does no work and draws nothing
 //! from the env's RNG, so a config without the table runs bit for bit as before.
@@ -35,8 +38,8 @@ use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
-/// Most pre-built variants (each floor variant holds a floor texture: a few MB, tens of MB
-/// on the largest tracks).
+/// Most pre-built variants (each floor variant holds a floor texture: 4 bytes per 1 cm
+/// texel over the track's bounds and margin, a third more for the mip levels).
 pub const MAX_VARIANTS: usize = 32;
 
 /// `[randomization]`: what to vary between episodes and steps. All ranges are half-ranges
