@@ -7,6 +7,7 @@
 //! | field | simapp / GT key | default |
 //! |---|---|---|
 //! | `world_name` | `WORLD_NAME` | `reInvent2019_wide` (or a path to a `.npy`/`.csv`) |
+//! | `extra_world_names` | DRfC's per-worker `DR_WORLD_NAME` (`DR_TRAIN_MULTI_CONFIG`) | [] (more tracks for a vector env's envs, see below) |
 //! | `reverse_dir` | `REVERSE_DIR` | false (direction of the first episode) |
 //! | `change_start_position` | `CHANGE_START_POSITION` | true (training) |
 //! | `alternate_driving_direction` | `ALTERNATE_DRIVING_DIRECTION` | true (training) |
@@ -245,6 +246,14 @@ impl Default for CameraTomlConfig {
 pub struct EnvConfig {
     #[serde(alias = "WORLD_NAME")]
     pub world_name: String,
+    /// More tracks to train on at once, as DRfC's multi-worker training puts each
+    /// RoboMaker worker on its own `DR_WORLD_NAME`: a vector env of N envs splits them into
+    /// contiguous blocks over `[world_name, extra_world_names...]` (env i drives track
+    /// `i·k/N` of the k), so each track gets N/k envs and, with
+    /// `alternate_driving_direction`, both directions when N/k ≥ 2. A single env, and
+    /// everything that is not a training vector env (evaluation, races, videos), drives
+    /// `world_name` alone.
+    pub extra_world_names: Vec<String>,
     #[serde(alias = "REVERSE_DIR")]
     pub reverse_dir: bool,
     #[serde(alias = "CHANGE_START_POSITION")]
@@ -316,6 +325,7 @@ impl Default for EnvConfig {
         let bots = BotParams::default();
         EnvConfig {
             world_name: "reInvent2019_wide".into(),
+            extra_world_names: Vec::new(),
             reverse_dir: false,
             change_start_position: true,
             alternate_driving_direction: true,
@@ -486,6 +496,18 @@ impl EnvConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.world_name.trim().is_empty() {
             return Err(bad("world_name", "must name a built-in track or a .npy/.csv file"));
+        }
+        for (i, name) in self.extra_world_names.iter().enumerate() {
+            let field = format!("extra_world_names[{i}]");
+            if name.trim().is_empty() {
+                return Err(bad(&field, "must name a built-in track or a .npy/.csv file"));
+            }
+            if *name == self.world_name || self.extra_world_names[..i].contains(name) {
+                return Err(bad(
+                    &field,
+                    format!("{name:?} is listed twice: expected each track once"),
+                ));
+            }
         }
         let fraction = |field: &str, v: f64| {
             if (0.0..1.0).contains(&v) {

@@ -40,6 +40,8 @@ pub enum EnvBuildError {
     Track(TrackError),
     #[error("reward_function: {0}")]
     Reward(RewardError),
+    #[error("extra_world_names[{index}]: {error}")]
+    ExtraTrack { index: usize, error: TrackError },
 }
 
 impl From<TrackError> for EnvBuildError {
@@ -113,6 +115,25 @@ impl EnvShared {
         cfg.validate()?;
         let reward = reward_factory(cfg).map_err(EnvBuildError::Reward)?;
         Self::build(cfg, reward)
+    }
+
+    /// One [`EnvShared`] per track of a training vector env: `world_name`, then each of
+    /// `extra_world_names` (see [`EnvConfig::extra_world_names`]), sharing one reward
+    /// function. Their observation and action spaces are the same (only the track differs).
+    pub fn new_per_track(cfg: &EnvConfig) -> Result<Vec<Arc<Self>>, EnvBuildError> {
+        cfg.validate()?;
+        let reward = reward_factory(cfg).map_err(EnvBuildError::Reward)?;
+        let mut set = vec![Self::build(cfg, Arc::clone(&reward))?];
+        for (index, name) in cfg.extra_world_names.iter().enumerate() {
+            let mut one = cfg.clone();
+            one.world_name = name.clone();
+            one.extra_world_names.clear();
+            set.push(Self::build(&one, Arc::clone(&reward)).map_err(|e| match e {
+                EnvBuildError::Track(error) => EnvBuildError::ExtraTrack { index, error },
+                e => e,
+            })?);
+        }
+        Ok(set)
     }
 
     /// Like [`EnvShared::new`] with a reward function given directly (a Python callable

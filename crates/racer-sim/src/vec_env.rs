@@ -29,16 +29,32 @@ pub struct VecEnv {
 impl VecEnv {
     /// `num_envs` envs of `cfg`, seeded from `seed`, stepped on `threads` worker threads
     /// (`None`: one per core, at most one per env).
+    /// With `extra_world_names`, the envs split over the tracks
+    /// ([`EnvConfig::extra_world_names`]).
     pub fn new(cfg: &EnvConfig, num_envs: usize, seed: u64, threads: Option<usize>) -> Result<Self, EnvBuildError> {
-        let shared = EnvShared::new(cfg)?;
-        Ok(Self::from_shared(shared, num_envs, seed, threads))
+        let tracks = EnvShared::new_per_track(cfg)?;
+        Ok(Self::from_track_set(tracks, num_envs, seed, threads))
     }
 
     /// Like [`VecEnv::new`] with an already-built [`EnvShared`] (to share a camera texture).
     pub fn from_shared(shared: Arc<EnvShared>, num_envs: usize, seed: u64, threads: Option<usize>) -> Self {
+        Self::from_track_set(vec![shared], num_envs, seed, threads)
+    }
+
+    /// Like [`VecEnv::new`] with the tracks of [`EnvShared::new_per_track`] already built:
+    /// env i drives `tracks[i·k/N]` (contiguous blocks; with more tracks than envs the last
+    /// ones go unused). `tracks` must not be empty and must share one observation layout.
+    pub fn from_track_set(tracks: Vec<Arc<EnvShared>>, num_envs: usize, seed: u64, threads: Option<usize>) -> Self {
+        assert!(!tracks.is_empty(), "VecEnv::from_track_set: no track");
         let num_envs = num_envs.max(1);
+        let k = tracks.len();
+        let shared = Arc::clone(&tracks[0]);
         let envs = (0..num_envs)
-            .map(|i| RacerEnv::new(Arc::clone(&shared), seed, i, num_envs))
+            .map(|i| {
+                let track = &tracks[i * k / num_envs];
+                debug_assert_eq!(track.obs_spec(), shared.obs_spec());
+                RacerEnv::new(Arc::clone(track), seed, i, num_envs)
+            })
             .collect();
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let threads = threads.unwrap_or(cores).clamp(1, num_envs);
@@ -65,6 +81,7 @@ impl VecEnv {
     pub fn envs(&self) -> &[RacerEnv] {
         &self.envs
     }
+    /// The first track's shared state (every track has the same spaces).
     pub fn shared(&self) -> &Arc<EnvShared> {
         &self.shared
     }

@@ -101,3 +101,81 @@ fn bad_actions_are_errors_not_panics() {
     assert!(c.step(Actions::Continuous(&[0.0, 0.0, 1.0, f32::INFINITY])).is_err());
     assert!(c.step(Actions::Continuous(&[0.0, 0.0, 1.0, 1.0])).is_ok());
 }
+
+#[test]
+fn extra_world_names_split_the_envs_over_the_tracks() {
+    let cfg = EnvConfig {
+        world_name: "reInvent2019_wide".into(),
+        extra_world_names: vec!["Vegas_track".into(), "Oval_track".into()],
+        sensor: vec![racer_sim::config::Sensor::Lidar],
+        ..EnvConfig::default()
+    };
+    let mut env = VecEnv::new(&cfg, 6, 1, Some(2)).unwrap();
+    let names: Vec<String> = env.envs().iter().map(|e| e.track().name().to_string()).collect();
+    // Contiguous blocks of N/k = 2 envs per track, both directions in each block.
+    let expect = [
+        "reInvent2019_wide",
+        "reInvent2019_wide",
+        "Vegas_track",
+        "Vegas_track",
+        "Oval_track",
+        "Oval_track",
+    ];
+    assert_eq!(names, expect);
+    // Each env's reward parameters come from its own track: the lengths differ.
+    env.reset(1);
+    let b = env.step(Actions::Discrete(&[2; 6])).unwrap();
+    assert_eq!(b.rewards.len(), 6);
+    let lengths: Vec<f64> = env.envs().iter().map(|e| e.track().length()).collect();
+    assert!(lengths[0] != lengths[2] && lengths[2] != lengths[4], "{lengths:?}");
+    // The same seed gives the same run whatever the thread count.
+    let one = run_on(&cfg, 1);
+    let two = run_on(&cfg, 2);
+    assert_eq!(one, two);
+    // A single-track config is unchanged by the new key being empty.
+    let single = EnvConfig {
+        extra_world_names: vec![],
+        ..cfg.clone()
+    };
+    let names: Vec<String> = VecEnv::new(&single, 3, 1, Some(1))
+        .unwrap()
+        .envs()
+        .iter()
+        .map(|e| e.track().name().to_string())
+        .collect();
+    assert_eq!(names, ["reInvent2019_wide"; 3]);
+}
+
+fn run_on(cfg: &EnvConfig, threads: usize) -> Vec<f32> {
+    let mut env = VecEnv::new(cfg, 6, 9, Some(threads)).unwrap();
+    env.reset(9);
+    let mut out = Vec::new();
+    for t in 0..60 {
+        let a: Vec<i64> = (0..6).map(|i| ((t + i) % 5) as i64).collect();
+        let b = env.step(Actions::Discrete(&a)).unwrap();
+        out.extend_from_slice(&b.obs.f32_data);
+        out.extend_from_slice(&b.rewards);
+    }
+    out
+}
+
+#[test]
+fn bad_extra_world_names_are_errors_naming_the_entry() {
+    let with = |names: &[&str]| EnvConfig {
+        extra_world_names: names.iter().map(|s| s.to_string()).collect(),
+        sensor: vec![],
+        ..EnvConfig::default()
+    };
+    let err = |names: &[&str]| match VecEnv::new(&with(names), 4, 0, Some(1)) {
+        Ok(_) => panic!("{names:?} should be rejected"),
+        Err(e) => e.to_string(),
+    };
+    let e = err(&["Vegas_track", "no_such_track"]);
+    assert!(e.contains("extra_world_names[1]") && e.contains("no_such_track"), "{e}");
+    let e = err(&["Vegas_track", "Vegas_track"]);
+    assert!(e.contains("extra_world_names[1]") && e.contains("twice"), "{e}");
+    let e = err(&["reInvent2019_wide"]);
+    assert!(e.contains("extra_world_names[0]") && e.contains("twice"), "{e}");
+    let e = err(&[" "]);
+    assert!(e.contains("extra_world_names[0]"), "{e}");
+}

@@ -30,6 +30,8 @@
 //! `final_eval_seed`, `final_eval_max_steps` (100 000), `race_laps` (3: the laps of the
 //! league-format races after the final evaluation), `race_checkpoints` (false: also race
 //! every saved checkpoint of each stage, for the report's lap-time-vs-training-time figure),
+//! `final_eval_tracks` (the three project tracks: where the final evaluation drives every
+//! time-trial agent, e.g. a list of held-out tracks),
 //! an optional `[defaults]` experiment table merged under every
 //! `[[experiment]]` (TOML tables merged key by key, nested tables recursively; the
 //! experiment's own keys win). `init_from` naming another experiment of the manifest makes
@@ -108,6 +110,8 @@ pub struct Manifest {
     pub race_laps: u32,
     /// Also race every saved checkpoint of every stage on its native scenario (false).
     pub race_checkpoints: bool,
+    /// The tracks of the final evaluation's time-trial cells (the three project tracks).
+    pub final_eval_tracks: Vec<String>,
     /// Stages in file order.
     pub experiments: Vec<Experiment>,
     /// The manifest's text, as read.
@@ -333,9 +337,25 @@ impl Experiment {
         // Building the env resolves the track (built-in name or waypoint file), the sensors
         // and the reward function (a Python file is compiled here, so its syntax errors
         // come before any training).
-        EnvShared::new(&self.env).map_err(|e| {
+        if self.env.extra_world_names.len() >= self.num_envs {
+            return Err(err(
+                "env.extra_world_names",
+                format!(
+                    "lists {} more tracks for {} envs: expected at most num_envs − 1 (each track needs an env)",
+                    self.env.extra_world_names.len(),
+                    self.num_envs
+                ),
+            ));
+        }
+        EnvShared::new_per_track(&self.env).map_err(|e| {
             if let racer_sim::env::EnvBuildError::Reward(r) = &e {
                 return err("env.reward_function", format!("= {:?}: {r}", self.env.reward_function));
+            }
+            if let racer_sim::env::EnvBuildError::ExtraTrack { index, error } = &e {
+                return err(
+                    &format!("env.extra_world_names[{index}]"),
+                    format!("= {:?}: {error}", self.env.extra_world_names[*index]),
+                );
             }
             err(
                 "env.world_name",
@@ -403,6 +423,7 @@ impl Manifest {
                 "final_eval_max_steps",
                 "race_laps",
                 "race_checkpoints",
+                "final_eval_tracks",
                 "defaults",
                 "experiment",
             ]
@@ -410,7 +431,8 @@ impl Manifest {
             {
                 bail!(
                     "{file}: unknown key `{k}`: expected out_dir, final_eval_episodes, final_eval_seed, \
-                     final_eval_max_steps, race_laps, race_checkpoints, [defaults] or [[experiment]]"
+                     final_eval_max_steps, race_laps, race_checkpoints, final_eval_tracks, [defaults] or \
+                     [[experiment]]"
                 );
             }
         }
@@ -443,6 +465,28 @@ impl Manifest {
             None => false,
             Some(toml::Value::Boolean(b)) => *b,
             Some(v) => bail!("{file}: `race_checkpoints` = {v}: expected true or false"),
+        };
+        let final_eval_tracks = match top.get("final_eval_tracks") {
+            None => crate::evaluation::TRACKS.iter().map(|t| t.to_string()).collect(),
+            Some(toml::Value::Array(a)) if !a.is_empty() => {
+                let mut tracks: Vec<String> = Vec::new();
+                for (i, v) in a.iter().enumerate() {
+                    let Some(t) = v.as_str() else {
+                        bail!("{file}: `final_eval_tracks[{i}]` = {v}: expected a track name or waypoint file");
+                    };
+                    if tracks.iter().any(|x| x == t) {
+                        bail!("{file}: `final_eval_tracks[{i}]` = {t:?} is listed twice: expected each track once");
+                    }
+                    racer_sim::track::Track::resolve(t, Default::default()).map_err(|e| {
+                        anyhow!(
+                            "{file}: `final_eval_tracks[{i}]` = {t:?}: {e} (`racer tracks` lists the built-in ones)"
+                        )
+                    })?;
+                    tracks.push(t.to_string());
+                }
+                tracks
+            }
+            Some(v) => bail!("{file}: `final_eval_tracks` = {v}: expected a non-empty list of track names"),
         };
         let defaults = match top.get("defaults") {
             None => toml::Table::new(),
@@ -483,6 +527,7 @@ impl Manifest {
             final_eval_max_steps,
             race_laps: race_laps as u32,
             race_checkpoints,
+            final_eval_tracks,
             experiments,
             text: text.to_string(),
         };
@@ -749,6 +794,40 @@ ppo.learning_rate = 1e-3
         );
         let e = bad("race_checkpoints = \"yes\"");
         assert!(e.contains("`race_checkpoints`") && e.contains("true or false"), "{e}");
+    }
+
+    #[test]
+    fn held_out_tracks_and_extra_training_tracks_are_checked() {
+        let m = manifest(&with("[[experiment]]\nname = \"a\"\n")).unwrap();
+        assert_eq!(
+            m.final_eval_tracks,
+            crate::evaluation::TRACKS.map(String::from).to_vec()
+        );
+        let text = |top: &str, exp: &str| {
+            format!("out_dir = \"o\"\n{top}\n[[experiment]]\nname = \"a\"\niterations = 2\nenv.sensor = [\"LIDAR\"]\n{exp}\n")
+        };
+        let m = Manifest::from_str(&text("final_eval_tracks = [\"Oval_track\", \"Austin\"]", ""), "m.toml").unwrap();
+        assert_eq!(m.final_eval_tracks, ["Oval_track", "Austin"]);
+        let plan = crate::commands::pipeline::plan(&m);
+        let tracks: Vec<&str> = plan.iter().map(|c| c.track.as_str()).collect();
+        assert_eq!(tracks, ["reInvent2019_wide", "Oval_track", "Austin"]);
+        let err = |top: &str, exp: &str| format!("{:#}", Manifest::from_str(&text(top, exp), "m.toml").unwrap_err());
+        let e = err("final_eval_tracks = [\"Oval_track\", \"nowhere\"]", "");
+        assert!(e.contains("`final_eval_tracks[1]`") && e.contains("nowhere"), "{e}");
+        let e = err("final_eval_tracks = [\"Oval_track\", \"Oval_track\"]", "");
+        assert!(e.contains("`final_eval_tracks[1]`") && e.contains("twice"), "{e}");
+        let e = err("final_eval_tracks = []", "");
+        assert!(e.contains("non-empty list"), "{e}");
+        // Training tracks: each needs an env, and each must exist.
+        let e = err("", "num_envs = 2\nenv.extra_world_names = [\"Oval_track\", \"Austin\"]");
+        assert!(e.contains("env.extra_world_names") && e.contains("2 envs"), "{e}");
+        let e = err("", "env.extra_world_names = [\"Oval_track\", \"nowhere\"]");
+        assert!(e.contains("env.extra_world_names[1]") && e.contains("nowhere"), "{e}");
+        Manifest::from_str(
+            &text("", "env.extra_world_names = [\"Oval_track\", \"Austin\"]"),
+            "m.toml",
+        )
+        .unwrap();
     }
 
     #[test]

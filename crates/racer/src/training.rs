@@ -30,6 +30,7 @@ use racer_sim::env::EnvShared;
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::VectorEnv;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Seed offset of the training-time evaluation env.
 pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
@@ -185,7 +186,9 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         model_metadata["reward_function"] = serde_json::json!({ "file": STAGE_REWARD_FILE, "sha256": sha256 });
     }
 
-    let shared = EnvShared::new(&exp.env).with_context(|| format!("building the env of `{}`", exp.name))?;
+    // One per training track (`env.extra_world_names`); the first is `world_name`'s.
+    let tracks = EnvShared::new_per_track(&exp.env).with_context(|| format!("building the env of `{}`", exp.name))?;
+    let shared = Arc::clone(&tracks[0]);
     let eval_shared = if exp.eval_episodes > 0 {
         let mut cfg = exp.env.clone().for_evaluation();
         cfg.change_start_position = true; // env k starts at k/N of the lap
@@ -253,8 +256,14 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         model_metadata: Some(model_metadata),
         wall_seconds_offset: wall0,
     };
-    let mut make_env =
-        || -> Box<dyn VectorEnv> { Box::new(VecEnv::from_shared(shared.clone(), exp.num_envs, exp.seed, exp.threads)) };
+    let mut make_env = || -> Box<dyn VectorEnv> {
+        Box::new(VecEnv::from_track_set(
+            tracks.clone(),
+            exp.num_envs,
+            exp.seed,
+            exp.threads,
+        ))
+    };
     let mut make_eval_env = eval_shared.map(|es| {
         move || -> Box<dyn VectorEnv> {
             Box::new(VecEnv::from_shared(

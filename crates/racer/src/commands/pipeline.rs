@@ -2,7 +2,7 @@
 //! evaluation (and the report).
 
 use crate::commands::race::{league_table, race, race_env, CheckpointRace, RaceResult, RaceRules};
-use crate::evaluation::{eval_cell, write_results, Agent, TRACKS};
+use crate::evaluation::{eval_cell, write_results, Agent};
 use crate::experiment::{resolve_init_path, Manifest};
 use crate::results::EvalResults;
 use crate::training::train_stage;
@@ -14,8 +14,9 @@ use std::path::{Path, PathBuf};
 /// interruption, it resumes: stages with DONE are skipped, a stage with checkpoints but no
 /// DONE resumes exactly from its latest checkpoint. Then the final evaluation (paper §5.2,
 /// Table 6) into OUT_DIR/eval/results.{json,md}: every agent on its native scenario, every
-/// time-trial agent on all three tracks, time-trial agents trained from scratch also on
-/// the object-avoidance and head-to-bot scenarios of the manifest (the no-adaptation
+/// time-trial agent on the manifest's `final_eval_tracks` (the three project tracks),
+/// time-trial agents trained from scratch also on the object-avoidance and head-to-bot
+/// scenarios of the manifest (the no-adaptation
 /// baseline); see `racer eval --help` for the protocol. Then a league-format race of every
 /// agent on its native scenario into OUT_DIR/eval/league.{json,md} (`racer race`; the
 /// manifest's `race_laps`), and with `race_checkpoints = true` of every saved checkpoint
@@ -67,7 +68,7 @@ pub fn plan(m: &Manifest) -> Vec<PlannedCell> {
         let race = e.env.race_type();
         add(&e.name, race, &e.env.world_name, true);
         if race == RaceType::TimeTrial {
-            for t in TRACKS {
+            for t in &m.final_eval_tracks {
                 add(&e.name, race, t, false);
             }
         }
@@ -248,6 +249,7 @@ pub fn checkpoint_races(m: &Manifest, dir: &Path) -> anyhow::Result<Vec<Checkpoi
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::evaluation::TRACKS;
 
     #[test]
     fn paper_plan_is_table6_plus_tracks() {
