@@ -750,7 +750,7 @@ ppo.learning_rate = 1e-3
         // (ablation_part2.toml starts from a trained checkpoint, so it needs a run first).
         // fast.toml's reward is a Python file, as the program checks it.
         racer_python::install();
-        for name in ["paper", "quick", "fast", "fast_discrete"] {
+        for name in ["paper", "quick", "fast", "fast_discrete", "generalization"] {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{name}.toml"));
             let m = Manifest::from_file(&path).unwrap_or_else(|e| panic!("{name}: {e:#}"));
             assert!(!m.experiments.is_empty(), "{name}");
