@@ -34,6 +34,10 @@ pub struct EvalArgs {
     /// config.toml beside checkpoints/, else the checkpoint's model_metadata.
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Domain randomisation at evaluation: `off`, or an env TOML whose `[randomization]`
+    /// table replaces the agent's (e.g. configs/randomization.toml) [default: the agent's].
+    #[arg(long)]
+    randomization: Option<String>,
     /// Agent name in the table (default: the stage directory's name).
     #[arg(long)]
     agent: Option<String>,
@@ -58,7 +62,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             .unwrap_or("agent")
             .to_string()
     });
-    let agent = Agent::load(&name, &args.checkpoint, args.config.as_deref())?;
+    let mut agent = Agent::load(&name, &args.checkpoint, args.config.as_deref())?;
+    super::apply_randomization(&mut agent.env, args.randomization.as_deref())?;
     let native = agent.env.race_type() == args.race_type && agent.env.world_name == args.track;
     let cell = eval_cell(
         &agent,

@@ -54,6 +54,10 @@ pub struct RaceArgs {
     /// config.toml beside checkpoints/, else the checkpoint's model_metadata].
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Domain randomisation at evaluation: `off`, or an env TOML whose `[randomization]`
+    /// table replaces the agent's (e.g. configs/randomization.toml) [default: the agent's].
+    #[arg(long)]
+    randomization: Option<String>,
     /// Seed for obstacle and bot placement.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -177,7 +181,8 @@ pub fn run(args: RaceArgs) -> anyhow::Result<()> {
             name = format!("{name} ({})", k + 1);
         }
         names.push(name.clone());
-        let agent = Agent::load(&name, ck, args.config.as_deref())?;
+        let mut agent = Agent::load(&name, ck, args.config.as_deref())?;
+        super::apply_randomization(&mut agent.env, args.randomization.as_deref())?;
         let mut env = race_env(&agent.env, &args.track, args.race_type, args.reverse);
         env.max_steps = 1_000_000; // the race's own limits apply
         let dir = if several {
