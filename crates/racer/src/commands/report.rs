@@ -369,8 +369,9 @@ fn lap_time_figure(races: &[CheckpointRace], stages: &[Stage], others: &[String]
                 ));
                 continue;
             };
-            if let Some(lap) = r.race.clean_mean_lap() {
-                lap_points.push((minutes, lap));
+            if r.race.finished && !r.race.lap_times.is_empty() {
+                let laps = &r.race.lap_times;
+                lap_points.push((minutes, laps.iter().sum::<f64>() / laps.len() as f64));
             }
             reset_points.push((minutes, f64::from(r.race.resets.total())));
         }
@@ -406,11 +407,11 @@ fn lap_time_figure(races: &[CheckpointRace], stages: &[Stage], others: &[String]
         grid: (1, 2),
         panels: vec![
             panel(
-                "(a) mean lap time, clean races",
+                "(a) mean lap time, penalties included",
                 "mean lap (s)",
                 laps,
                 YRange::Auto,
-                "no clean race (every race had a reset or did not finish)",
+                "no finished race",
             ),
             panel(
                 "(b) resets per race",
@@ -712,15 +713,16 @@ pub fn write_report_to(run_dir: &Path, out: &Path) -> anyhow::Result<PathBuf> {
         md.push_str(
             "The same league-format race for every saved checkpoint of each stage (`race_checkpoints = true`), \
              against the stage's training wall time at that checkpoint (`time/wall_seconds` in its \
-             progress.csv). A mean lap is drawn only for a clean race: every lap driven, no reset.\n\n",
+             progress.csv). The figure's mean lap includes the reset penalties (a race with resets sits \
+             higher); the table's mean lap is given only for a clean race: every lap driven, no reset.\n\n",
         );
         let fig = lap_time_figure(&races, &stages, &other_names, &mut missing);
         figures::write_figure(&fig, out, FIGURE_LAP_TIME.0)?;
         embed(
             &mut md,
             FIGURE_LAP_TIME.0,
-            "Lap time against training time: (a) mean lap time of each clean race, (b) resets in each race \
-             (a reset costs the off-track or collision penalty), one line per stage.",
+            "Lap time against training time: (a) mean lap time of each finished race, penalties included, \
+             (b) resets in each race (a reset costs the off-track or collision penalty), one line per stage.",
         );
         md.push_str(&checkpoint_race_table(&races, &stages));
         md.push('\n');

@@ -154,14 +154,19 @@ pub fn fmt_steps(v: f64) -> String {
 
 fn fmt_value(v: f64) -> String {
     let a = v.abs();
+    // Whole numbers as such (resets, counts: "5", not "5.00"); else enough decimals that
+    // neighbouring ticks differ (10.5 is not "10").
+    let whole = (v - v.round()).abs() < 1e-9;
     if a == 0.0 {
         "0".into()
+    } else if whole && a < 1000.0 {
+        format!("{v:.0}")
     } else if a < 0.1 {
         format!("{v:.3}")
     } else if a < 10.0 {
         format!("{v:.2}")
     } else if a < 1000.0 {
-        format!("{v:.0}")
+        format!("{v:.1}")
     } else {
         fmt_steps(v)
     }
@@ -578,6 +583,16 @@ mod tests {
         assert_eq!(pos(&all_low), UpperRight);
         // Nothing in the way: the default corner.
         assert_eq!(pos(&[cell(&[50.0])]), LowerRight);
+    }
+
+    #[test]
+    fn axis_values_keep_neighbouring_ticks_apart() {
+        assert_eq!(fmt_value(10.5), "10.5");
+        assert_eq!(fmt_value(10.0), "10");
+        assert_eq!(fmt_value(5.0), "5");
+        assert_eq!(fmt_value(8.25), "8.25");
+        assert_eq!(fmt_value(0.05), "0.050");
+        assert_eq!(fmt_value(0.0), "0");
     }
 
     #[test]
