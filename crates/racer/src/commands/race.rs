@@ -116,7 +116,12 @@ impl RaceResult {
     /// Mean lap time (s) when every lap was driven without a reset, else `None`: the
     /// league's clean-race figure (a reset's penalty would hide in a mean).
     pub fn clean_mean_lap(&self) -> Option<f64> {
-        (self.finished && self.resets.total() == 0 && !self.lap_times.is_empty())
+        self.finished_mean_lap().filter(|_| self.resets.total() == 0)
+    }
+
+    /// Mean lap time (s) of a finished race, penalties included, else `None`.
+    pub fn finished_mean_lap(&self) -> Option<f64> {
+        (self.finished && !self.lap_times.is_empty())
             .then(|| self.lap_times.iter().sum::<f64>() / self.lap_times.len() as f64)
     }
 }

@@ -348,14 +348,20 @@ fn training_minutes(stages: &[Stage], stage: &str, iteration: u64) -> Option<f64
     Some(s.progress.at_iteration(WALL_SECONDS, iteration)? / 60.0)
 }
 
-/// The lap-time-vs-training-time figure of the pipeline's checkpoint races.
-fn lap_time_figure(races: &[CheckpointRace], stages: &[Stage], others: &[String], missing: &mut Vec<String>) -> Figure {
+/// The stages of `races` in first-seen order (the pipeline writes them in stage order).
+fn stage_order(races: &[CheckpointRace]) -> Vec<&str> {
     let mut names: Vec<&str> = Vec::new();
     for r in races {
         if !names.contains(&r.stage.as_str()) {
             names.push(&r.stage);
         }
     }
+    names
+}
+
+/// The lap-time-vs-training-time figure of the pipeline's checkpoint races.
+fn lap_time_figure(races: &[CheckpointRace], stages: &[Stage], others: &[String], missing: &mut Vec<String>) -> Figure {
+    let names = stage_order(races);
     let mut laps = Vec::new();
     let mut resets = Vec::new();
     for name in names {
@@ -369,9 +375,8 @@ fn lap_time_figure(races: &[CheckpointRace], stages: &[Stage], others: &[String]
                 ));
                 continue;
             };
-            if r.race.finished && !r.race.lap_times.is_empty() {
-                let laps = &r.race.lap_times;
-                lap_points.push((minutes, laps.iter().sum::<f64>() / laps.len() as f64));
+            if let Some(lap) = r.race.finished_mean_lap() {
+                lap_points.push((minutes, lap));
             }
             reset_points.push((minutes, f64::from(r.race.resets.total())));
         }
@@ -445,12 +450,7 @@ fn checkpoint_race_table(races: &[CheckpointRace], stages: &[Stage]) -> String {
             r.race.total_time
         );
     }
-    let mut names: Vec<&str> = Vec::new();
-    for r in races {
-        if !names.contains(&r.stage.as_str()) {
-            names.push(&r.stage);
-        }
-    }
+    let names = stage_order(races);
     md.push('\n');
     for name in names {
         let best = races
