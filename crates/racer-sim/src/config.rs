@@ -484,10 +484,13 @@ impl EnvConfig {
         }
     }
 
-    /// Evaluation defaults: fixed start, fixed direction (the simapp's evaluation worker).
+    /// Evaluation defaults: fixed start, fixed direction (the simapp's evaluation worker),
+    /// one track. The training tracks of a multi-track agent (`extra_world_names`) are
+    /// dropped: evaluation drives `world_name` alone, so it may name one of them.
     pub fn for_evaluation(mut self) -> Self {
         self.change_start_position = false;
         self.alternate_driving_direction = false;
+        self.extra_world_names.clear();
         self
     }
 

@@ -545,11 +545,11 @@ impl RacerEnv {
         self.before_step = (self.car.pose, self.params.progress);
         self.command = command;
         let (steer, mut speed) = shared.car.clip_command(command.steering_angle_deg, command.speed);
-        if shared.plan.speed_noise > 0.0 {
+        if shared.plan.keys.speed_noise > 0.0 {
             let car = &shared.car;
             speed = noisy_speed(
                 speed,
-                shared.plan.speed_noise,
+                shared.plan.keys.speed_noise,
                 car.min_speed,
                 car.max_speed,
                 &mut self.rng,
@@ -860,8 +860,8 @@ impl RacerEnv {
                 let (lo, hi) = (p.min_range as f32, p.max_range as f32);
                 perturb_lidar(
                     &mut self.lidar_ranges,
-                    plan.lidar_noise,
-                    plan.lidar_dropout,
+                    plan.keys.lidar_noise,
+                    plan.keys.lidar_dropout,
                     lo,
                     hi,
                     &mut self.rng,
@@ -880,8 +880,12 @@ impl RacerEnv {
             renderer.render(&self.car.pose, self.world.objects(), image);
             let plan = &shared.plan;
             if plan.image_on() {
-                let key = if plan.pixel_noise > 0.0 { self.rng.next_u64() } else { 0 };
-                jitter_image(image, &self.image_lut, plan.pixel_noise, key);
+                let key = if plan.keys.pixel_noise > 0.0 {
+                    self.rng.next_u64()
+                } else {
+                    0
+                };
+                jitter_image(image, &self.image_lut, plan.keys.pixel_noise as f32, key);
             }
         }
     }

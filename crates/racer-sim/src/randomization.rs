@@ -304,21 +304,14 @@ pub struct EpisodeRandomization {
     pub steering_time_constant: f64,
 }
 
-/// What the env needs of a config's `[randomization]` every episode and step, worked out
-/// once: the counts of pre-built variants and which per-episode and per-step keys are on.
+/// What the env needs of a config's `[randomization]` every episode and step: the counts
+/// of pre-built variants, and the config itself for the per-episode and per-step keys.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Plan {
     pub(crate) rigs: usize,
     /// The floors' road width scales (empty: floors not randomised).
     pub(crate) floor_scales: Vec<f64>,
-    pub(crate) brightness: f64,
-    pub(crate) contrast: f64,
-    pub(crate) pixel_noise: f32,
-    pub(crate) lidar_noise: f64,
-    pub(crate) lidar_dropout: f64,
-    pub(crate) speed_lag: f64,
-    pub(crate) steering_lag: f64,
-    pub(crate) speed_noise: f64,
+    pub(crate) keys: RandomizationConfig,
 }
 
 impl Plan {
@@ -326,24 +319,18 @@ impl Plan {
         Plan {
             rigs,
             floor_scales,
-            brightness: cfg.brightness,
-            contrast: cfg.contrast,
-            pixel_noise: cfg.pixel_noise as f32,
-            lidar_noise: cfg.lidar_noise,
-            lidar_dropout: cfg.lidar_dropout,
-            speed_lag: cfg.speed_lag,
-            steering_lag: cfg.steering_lag,
-            speed_noise: cfg.speed_noise,
+            keys: cfg.clone(),
         }
     }
 
     /// Whether the camera image needs post-processing.
     pub(crate) fn image_on(&self) -> bool {
-        self.brightness > 0.0 || self.contrast > 0.0 || self.pixel_noise > 0.0
+        let k = &self.keys;
+        k.brightness > 0.0 || k.contrast > 0.0 || k.pixel_noise > 0.0
     }
 
     pub(crate) fn lidar_on(&self) -> bool {
-        self.lidar_noise > 0.0 || self.lidar_dropout > 0.0
+        self.keys.lidar_noise > 0.0 || self.keys.lidar_dropout > 0.0
     }
 
     /// This episode's draws, for a car whose `[car]` lags are `speed_tau`, `steer_tau`.
@@ -358,10 +345,10 @@ impl Plan {
             camera_rig,
             floor,
             track_width_scale: self.floor_scales.get(floor).copied().unwrap_or(1.0),
-            brightness: symmetric(rng, self.brightness),
-            contrast: 1.0 + symmetric(rng, self.contrast),
-            speed_time_constant: speed_tau + up_to(rng, self.speed_lag),
-            steering_time_constant: steer_tau + up_to(rng, self.steering_lag),
+            brightness: symmetric(rng, self.keys.brightness),
+            contrast: 1.0 + symmetric(rng, self.keys.contrast),
+            speed_time_constant: speed_tau + up_to(rng, self.keys.speed_lag),
+            steering_time_constant: steer_tau + up_to(rng, self.keys.steering_lag),
         }
     }
 }

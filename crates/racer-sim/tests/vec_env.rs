@@ -2,6 +2,7 @@
 //! observations, the observation layout, and bad actions.
 
 use racer_sim::config::{EnvConfig, RaceType};
+use racer_sim::env::EnvShared;
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::{Actions, EnvError, VectorEnv};
 use rand::{Rng, SeedableRng};
@@ -178,4 +179,24 @@ fn bad_extra_world_names_are_errors_naming_the_entry() {
     assert!(e.contains("extra_world_names[0]") && e.contains("twice"), "{e}");
     let e = err(&[" "]);
     assert!(e.contains("extra_world_names[0]"), "{e}");
+}
+
+#[test]
+fn a_multi_track_agent_is_evaluated_on_one_of_its_training_tracks() {
+    // Evaluating on an extra training track: `world_name` set to it would list it twice
+    // unless evaluation drives one track (for_evaluation drops the extra ones).
+    let training = EnvConfig {
+        world_name: "reInvent2019_wide".into(),
+        extra_world_names: vec!["Oval_track".into()],
+        sensor: vec![racer_sim::config::Sensor::Lidar],
+        ..EnvConfig::default()
+    };
+    let mut naive = training.clone();
+    naive.world_name = "Oval_track".into();
+    assert!(EnvShared::new(&naive).is_err());
+    let mut cfg = training.clone().for_evaluation();
+    cfg.world_name = "Oval_track".into();
+    assert!(cfg.extra_world_names.is_empty());
+    let shared = EnvShared::new(&cfg).unwrap();
+    assert_eq!(shared.track(false).name(), "Oval_track");
 }

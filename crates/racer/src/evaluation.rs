@@ -327,27 +327,10 @@ pub fn markdown(r: &EvalResults) -> String {
                 tracks.push(&c.track);
             }
         }
-        s.push_str("\n## Time trial on every track\n\n| Agent |");
-        for t in &tracks {
-            s.push_str(&format!(" {t} Compl. | Prog. (%) | Lap (s) |"));
-        }
-        s.push_str("\n|---|");
-        for _ in &tracks {
-            s.push_str("---|---|---|");
-        }
-        s.push('\n');
-        for a in &tt_agents {
-            s.push_str(&format!("| `{a}` |"));
-            for t in &tracks {
-                let c = r
-                    .cells
-                    .iter()
-                    .find(|c| c.agent == *a && c.scenario == "time_trial" && c.track == *t);
-                for col in cell_columns(c) {
-                    s.push_str(&format!(" {col} |"));
-                }
-            }
-            s.push('\n');
+        if tracks.len() <= TRACKS.len() {
+            s.push_str(&tracks_as_columns(r, &tt_agents, &tracks));
+        } else {
+            s.push_str(&tracks_as_rows(r, &tt_agents, &tracks));
         }
     }
     s.push_str("\n## Checkpoints\n\n");
@@ -355,6 +338,97 @@ pub fn markdown(r: &EvalResults) -> String {
         s.push_str(&format!("- `{a}`: `{p}`\n"));
     }
     s
+}
+
+/// The per-track time-trial table with a column group per track: one row per agent (the
+/// three project tracks fit across a page).
+fn tracks_as_columns(r: &EvalResults, agents: &[&str], tracks: &[&str]) -> String {
+    let mut s = String::from("\n## Time trial on every track\n\n| Agent |");
+    for t in tracks {
+        s.push_str(&format!(" {t} Compl. | Prog. (%) | Lap (s) |"));
+    }
+    s.push_str("\n|---|");
+    for _ in tracks {
+        s.push_str("---|---|---|");
+    }
+    s.push('\n');
+    for a in agents {
+        s.push_str(&format!("| `{a}` |"));
+        for t in tracks {
+            for col in cell_columns(time_trial_cell(r, a, t)) {
+                s.push_str(&format!(" {col} |"));
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// The per-track time-trial table with a row per track (held-out track sets are too many
+/// for columns), then each agent's mean and lowest completion over the tracks other than
+/// its native one: the generalisation summary.
+fn tracks_as_rows(r: &EvalResults, agents: &[&str], tracks: &[&str]) -> String {
+    let mut s = String::from("\n## Time trial on every track\n\n| Track |");
+    for a in agents {
+        s.push_str(&format!(" `{a}` Compl. | Prog. (%) | Lap (s) |"));
+    }
+    s.push_str("\n|---|");
+    for _ in agents {
+        s.push_str("---|---|---|");
+    }
+    s.push('\n');
+    for t in tracks {
+        if agents.iter().all(|a| time_trial_cell(r, a, t).is_none()) {
+            continue;
+        }
+        s.push_str(&format!("| {t} |"));
+        for a in agents {
+            for col in cell_columns(time_trial_cell(r, a, t)) {
+                s.push_str(&format!(" {col} |"));
+            }
+        }
+        s.push('\n');
+    }
+    let others = |a: &str| -> Vec<&EvalCell> {
+        tracks
+            .iter()
+            .filter_map(|t| time_trial_cell(r, a, t))
+            .filter(|c| !c.native)
+            .collect()
+    };
+    let mut mean_row = String::from("| **mean, other tracks** |");
+    let mut low_row = String::from("| **lowest, other tracks** |");
+    for a in agents {
+        let cells = others(a);
+        let lowest = cells
+            .iter()
+            .min_by(|x, y| x.completion_rate.mean.total_cmp(&y.completion_rate.mean));
+        match lowest {
+            None => {
+                mean_row.push_str(" — | — | — |");
+                low_row.push_str(" — | — | — |");
+            }
+            Some(low) => {
+                let n = cells.len() as f64;
+                let mean = |f: fn(&EvalCell) -> f64| cells.iter().map(|c| f(c)).sum::<f64>() / n;
+                mean_row.push_str(&format!(
+                    " {:.2} ({} tracks) | {:.1} | |",
+                    mean(|c| c.completion_rate.mean),
+                    cells.len(),
+                    mean(|c| c.progress.mean)
+                ));
+                low_row.push_str(&format!(" {:.2} ({}) | | |", low.completion_rate.mean, low.track));
+            }
+        }
+    }
+    s.push_str(&format!("{mean_row}\n{low_row}\n"));
+    s
+}
+
+fn time_trial_cell<'a>(r: &'a EvalResults, agent: &str, track: &str) -> Option<&'a EvalCell> {
+    r.cells
+        .iter()
+        .find(|c| c.agent == agent && c.scenario == "time_trial" && c.track == track)
 }
 
 /// Writes `dir/results.json` and `dir/results.md`.
@@ -462,5 +536,37 @@ mod tests {
         let md = markdown(&r);
         assert!(md.contains("| `tt_wide` | 0.50 [0.00, 1.00] | 75.0 [50.0, 100.0] | 40.00 [40.00, 40.00] | 0.00 [0.00, 0.00] | 10.0 [10.0, 10.0] | n/a | — | — | — |"), "{md}");
         assert!(md.contains("Time trial on every track"));
+    }
+
+    #[test]
+    fn many_tracks_are_rows_with_the_mean_and_lowest_of_the_other_tracks() {
+        let tt = |track: &str, native: bool, eps: Vec<EpisodeResult>| {
+            make_cell("gen", RaceType::TimeTrial, track, native, eps, 1)
+        };
+        let r = EvalResults {
+            checkpoints: vec![("gen".into(), "x.json".into())],
+            cells: vec![
+                // The native track is left out of the summary rows.
+                tt(TRACKS[0], true, vec![ep(10.0, None), ep(10.0, None)]),
+                tt("Monaco", false, vec![ep(100.0, Some(30.0)), ep(50.0, None)]),
+                tt("Austin", false, vec![ep(100.0, Some(20.0)), ep(100.0, Some(22.0))]),
+                tt("Oval_track", false, vec![ep(100.0, Some(9.0)), ep(100.0, Some(9.0))]),
+            ],
+        };
+        let md = markdown(&r);
+        let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| Monaco |")).collect();
+        assert_eq!(rows.len(), 1, "{md}");
+        assert!(
+            rows[0].starts_with("| Monaco | 0.50 [0.00, 1.00] | 75.0 [50.0, 100.0] | 30.00"),
+            "{md}"
+        );
+        // Tracks without a cell (two project tracks here) get no row.
+        assert!(!md.contains("| Vegas_track |"), "{md}");
+        // Mean completion of (0.5, 1, 1) and mean progress of (75, 100, 100).
+        assert!(
+            md.contains("| **mean, other tracks** | 0.83 (3 tracks) | 91.7 | |"),
+            "{md}"
+        );
+        assert!(md.contains("| **lowest, other tracks** | 0.50 (Monaco) | | |"), "{md}");
     }
 }

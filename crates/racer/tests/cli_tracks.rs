@@ -227,6 +227,16 @@ fn races_on_straight_track_are_refused_clearly() {
         "drive",
     );
 
+    let ckpt = untrained_checkpoint(&dir);
+    check(
+        racer(&["eval", s(&ckpt), "--track", "Straight_track", "--episodes", "1"]),
+        "eval",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// An untrained small agent of the default env, saved under `dir/tt/checkpoints/`.
+fn untrained_checkpoint(dir: &Path) -> PathBuf {
     let env = EnvConfig::default();
     let shared = EnvShared::new(&env).unwrap();
     let tc = TrainerConfig {
@@ -239,12 +249,60 @@ fn races_on_straight_track_are_refused_clearly() {
         ..TrainerConfig::default()
     };
     let t = Trainer::new(tc, shared.obs_spec(), &shared.action_space().spec()).unwrap();
-    let ckpt = t
-        .save_checkpoint(&dir.join("tt").join("checkpoints"), "iter_000000", None)
-        .unwrap();
-    check(
-        racer(&["eval", s(&ckpt), "--track", "Straight_track", "--episodes", "1"]),
-        "eval",
-    );
+    t.save_checkpoint(&dir.join("tt").join("checkpoints"), "iter_000000", None)
+        .unwrap()
+}
+
+#[test]
+fn eval_on_a_set_of_tracks_writes_one_row_per_track() {
+    let dir = tmp("eval-set");
+    let ckpt = untrained_checkpoint(&dir);
+    let out = dir.join("held_out");
+    let args = |tracks: &str| {
+        let o = s(&out).to_string();
+        let c = s(&ckpt).to_string();
+        vec![
+            "eval".to_string(),
+            c,
+            "--track".into(),
+            tracks.into(),
+            "--episodes".into(),
+            "1".into(),
+            "--max-steps".into(),
+            "30".into(),
+            "--out".into(),
+            o,
+        ]
+    };
+    let run = |tracks: &str| {
+        let a = args(tracks);
+        racer(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    // A repeated or unknown track is refused before anything is driven or written.
+    for (tracks, says) in [
+        ("Oval_track,Oval_track", "\"Oval_track\" is given twice"),
+        ("Oval_track,no_such_track", "no_such_track"),
+    ] {
+        let o = run(tracks);
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(!o.status.success() && err.contains(says), "{tracks}: {err}");
+        assert!(!out.exists(), "{tracks}: wrote {}", out.display());
+    }
+    let o = run("Oval_track,Bowtie_track");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let tracks: Vec<&str> = json["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["track"].as_str().unwrap())
+        .collect();
+    assert_eq!(tracks, ["Oval_track", "Bowtie_track"]);
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    for row in ["| Oval_track |", "| Bowtie_track |", "| **mean, other tracks** |"] {
+        assert!(md.lines().any(|l| l.starts_with(row)), "{row} missing:\n{md}");
+    }
+    assert!(md.contains("(2 tracks)"), "{md}");
     let _ = std::fs::remove_dir_all(&dir);
 }

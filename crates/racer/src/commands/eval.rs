@@ -15,9 +15,11 @@ use std::path::PathBuf;
 pub struct EvalArgs {
     /// A checkpoint JSON (`…/checkpoints/iter_NNNNNN.json`).
     checkpoint: PathBuf,
-    /// Track: reInvent2019_wide, reInvent2019_track, Vegas_track, or a waypoint file.
-    #[arg(long, default_value = "reInvent2019_wide")]
-    track: String,
+    /// Track: reInvent2019_wide, reInvent2019_track, Vegas_track, another built-in track
+    /// (`racer tracks`) or a waypoint file. Several, comma-separated or repeated, give one
+    /// cell each in one results file (e.g. a set of held-out tracks).
+    #[arg(long, default_value = "reInvent2019_wide", value_delimiter = ',', num_args = 1..)]
+    track: Vec<String>,
     /// time_trial, object_avoidance or head_to_bot.
     #[arg(long, default_value = "time_trial", value_parser = super::parse_race_type)]
     race_type: RaceType,
@@ -64,16 +66,27 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     });
     let mut agent = Agent::load(&name, &args.checkpoint, args.config.as_deref())?;
     super::apply_randomization(&mut agent.env, args.randomization.as_deref())?;
-    let native = agent.env.race_type() == args.race_type && agent.env.world_name == args.track;
-    let cell = eval_cell(
-        &agent,
-        args.race_type,
-        &args.track,
-        native,
-        args.episodes,
-        args.seed,
-        args.max_steps,
-    )?;
+    // Every track is checked before the first one is driven (a set takes minutes).
+    for (i, track) in args.track.iter().enumerate() {
+        if args.track[..i].contains(track) {
+            anyhow::bail!("--track {track:?} is given twice: expected each track once");
+        }
+        racer_sim::track::Track::resolve(track, Default::default())
+            .map_err(|e| anyhow::anyhow!("--track {track:?}: {e} (`racer tracks` lists the built-in ones)"))?;
+    }
+    let mut cells = Vec::with_capacity(args.track.len());
+    for track in &args.track {
+        let native = agent.env.race_type() == args.race_type && agent.env.world_name == *track;
+        cells.push(eval_cell(
+            &agent,
+            args.race_type,
+            track,
+            native,
+            args.episodes,
+            args.seed,
+            args.max_steps,
+        )?);
+    }
     let out = args.out.unwrap_or_else(|| {
         let stem = args
             .checkpoint
@@ -84,7 +97,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     });
     let results = EvalResults {
         checkpoints: vec![(name, args.checkpoint.display().to_string())],
-        cells: vec![cell],
+        cells,
     };
     write_results(&out, &results)?;
     println!("wrote {}/results.json and results.md", out.display());
