@@ -423,3 +423,27 @@ fn the_shipped_config_builds_on_the_project_tracks() {
         EnvShared::new(&cfg).unwrap_or_else(|e| panic!("{track}: {e}"));
     }
 }
+
+#[test]
+fn the_fixed_width_config_is_the_shipped_one_without_road_width_and_builds_where_it_cannot() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let full = EnvConfig::from_toml_file(&dir.join("randomization.toml")).unwrap();
+    let fixed = EnvConfig::from_toml_file(&dir.join("randomization_fixed_width.toml")).unwrap();
+    assert_eq!(fixed.randomization.track_width, 0.0);
+    let mut same = fixed.randomization.clone();
+    same.track_width = full.randomization.track_width;
+    assert_eq!(same, full.randomization);
+    // The held-out tracks whose borders fold at 4 % wider roads (configs/generalization.toml).
+    for track in ["LGSWide", "2022_july_open", "dubai_open"] {
+        let on = |c: &EnvConfig| EnvConfig {
+            world_name: track.into(),
+            ..c.clone()
+        };
+        let e = EnvShared::new(&on(&full))
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(e.contains("randomization.track_width"), "{track}: {e}");
+        EnvShared::new(&on(&fixed)).unwrap_or_else(|e| panic!("{track}: {e}"));
+    }
+}

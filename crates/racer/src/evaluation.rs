@@ -58,6 +58,19 @@ pub struct Agent {
     pub env: EnvConfig,
 }
 
+/// The env of one evaluation cell of an agent trained with `agent_env` (see the module
+/// docs): its sensors, car, actions and randomisation on `track` and `race`.
+pub fn scenario_env(agent_env: &EnvConfig, track: &str, race: RaceType, max_steps: u64) -> EnvConfig {
+    let mut cfg = agent_env.clone().with_race_type(race).for_evaluation();
+    cfg.world_name = track.to_string();
+    cfg.reverse_dir = false;
+    cfg.start_position = 0.0;
+    // Spreads env k's start to k/N of the lap (RacerEnv::new); each env runs one episode.
+    cfg.change_start_position = true;
+    cfg.max_steps = max_steps.clamp(1, MAX_EVAL_STEPS);
+    cfg
+}
+
 impl Agent {
     /// Loads a checkpoint and the env settings it was trained with
     /// ([`agent_env_config`]).
@@ -73,16 +86,9 @@ impl Agent {
         })
     }
 
-    /// The env of one evaluation cell (see the module docs).
+    /// The env of one evaluation cell (see [`scenario_env`]).
     pub fn scenario_env(&self, track: &str, race: RaceType, max_steps: u64) -> EnvConfig {
-        let mut cfg = self.env.clone().with_race_type(race).for_evaluation();
-        cfg.world_name = track.to_string();
-        cfg.reverse_dir = false;
-        cfg.start_position = 0.0;
-        // Spreads env k's start to k/N of the lap (RacerEnv::new); each env runs one episode.
-        cfg.change_start_position = true;
-        cfg.max_steps = max_steps.clamp(1, MAX_EVAL_STEPS);
-        cfg
+        scenario_env(&self.env, track, race, max_steps)
     }
 
     /// Runs `episodes` evaluation episodes of one scenario; `on_episode` is called as each ends.

@@ -780,6 +780,32 @@ ppo.learning_rate = 1e-3
     }
 
     #[test]
+    fn generalization_toml_holds_out_its_final_evaluation_tracks_and_every_cell_builds() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/generalization.toml");
+        let m = Manifest::from_file(&path).unwrap();
+        let mut training: Vec<&str> = Vec::new();
+        for e in &m.experiments {
+            training.push(&e.env.world_name);
+            training.extend(e.env.extra_world_names.iter().map(String::as_str));
+        }
+        assert!(m.final_eval_tracks.len() >= 20, "{:?}", m.final_eval_tracks);
+        for t in &m.final_eval_tracks {
+            assert!(!training.contains(&t.as_str()), "{t} is a training track");
+        }
+        // The final evaluation's env of every cell builds: randomisation included (a road
+        // wider than a track's borders allow would fail only after hours of training).
+        let cells = crate::commands::pipeline::plan(&m);
+        assert!(cells.len() > 4 * 20, "{}", cells.len());
+        for c in cells {
+            let e = m.get(&c.agent).unwrap();
+            let mut env = crate::evaluation::scenario_env(&e.env, &c.track, c.race, 10);
+            // The sensors, car and randomisation are what is checked, not the Python reward.
+            env.reward_function = "time_trial".into();
+            racer_sim::env::EnvShared::new(&env).unwrap_or_else(|err| panic!("{} on {}: {err}", c.agent, c.track));
+        }
+    }
+
+    #[test]
     fn race_keys_default_and_are_checked() {
         let m = manifest(&with("[[experiment]]\nname = \"a\"\n")).unwrap();
         assert_eq!((m.race_laps, m.race_checkpoints), (3, false));
