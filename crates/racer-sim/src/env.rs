@@ -197,7 +197,10 @@ impl EnvShared {
             };
             (c, renderers)
         });
-        let plan = Plan::new(dr, rigs, floors.iter().map(|f| f.0).collect());
+        let plan = Plan {
+            rigs,
+            floor_scales: floors.iter().map(|f| f.0).collect(),
+        };
         let lidar_params: LidarParams = cfg.lidar_params()?;
         let wants_lidar = cfg.sensor.contains(&Sensor::Lidar) || cfg.sensor.contains(&Sensor::SectorLidar);
         let lidar = wants_lidar.then(|| Lidar::new(lidar_params.clone()));
@@ -474,12 +477,13 @@ impl RacerEnv {
     pub fn reset(&mut self, obs_f32: &mut [f32], obs_u8: &mut [u8]) {
         let shared = Arc::clone(&self.shared);
         let car = &shared.car;
+        let dr = &shared.cfg.randomization;
         self.random = shared
             .plan
-            .draw(&mut self.rng, car.speed_time_constant, car.steering_time_constant);
+            .draw(dr, &mut self.rng, car.speed_time_constant, car.steering_time_constant);
         self.car_params.speed_time_constant = self.random.speed_time_constant;
         self.car_params.steering_time_constant = self.random.steering_time_constant;
-        if shared.plan.image_on() {
+        if dr.image_on() {
             self.image_lut = image_lut(&self.random);
         }
         let track = shared.episode_track(self.random.floor, self.reversed);
@@ -545,11 +549,11 @@ impl RacerEnv {
         self.before_step = (self.car.pose, self.params.progress);
         self.command = command;
         let (steer, mut speed) = shared.car.clip_command(command.steering_angle_deg, command.speed);
-        if shared.plan.keys.speed_noise > 0.0 {
+        if cfg.randomization.speed_noise > 0.0 {
             let car = &shared.car;
             speed = noisy_speed(
                 speed,
-                shared.plan.keys.speed_noise,
+                cfg.randomization.speed_noise,
                 car.min_speed,
                 car.max_speed,
                 &mut self.rng,
@@ -854,14 +858,14 @@ impl RacerEnv {
                 &mut self.rng,
                 &mut self.lidar_ranges,
             );
-            let plan = &shared.plan;
-            if plan.lidar_on() {
+            let dr = &shared.cfg.randomization;
+            if dr.lidar_on() {
                 let p = lidar.params();
                 let (lo, hi) = (p.min_range as f32, p.max_range as f32);
                 perturb_lidar(
                     &mut self.lidar_ranges,
-                    plan.keys.lidar_noise,
-                    plan.keys.lidar_dropout,
+                    dr.lidar_noise,
+                    dr.lidar_dropout,
                     lo,
                     hi,
                     &mut self.rng,
@@ -878,14 +882,10 @@ impl RacerEnv {
             let image = &mut obs_u8[off..off + cfg.image_len()];
             let renderer = &renderers[self.camera_index()];
             renderer.render(&self.car.pose, self.world.objects(), image);
-            let plan = &shared.plan;
-            if plan.image_on() {
-                let key = if plan.keys.pixel_noise > 0.0 {
-                    self.rng.next_u64()
-                } else {
-                    0
-                };
-                jitter_image(image, &self.image_lut, plan.keys.pixel_noise as f32, key);
+            let dr = &shared.cfg.randomization;
+            if dr.image_on() {
+                let key = if dr.pixel_noise > 0.0 { self.rng.next_u64() } else { 0 };
+                jitter_image(image, &self.image_lut, dr.pixel_noise as f32, key);
             }
         }
     }

@@ -167,6 +167,15 @@ impl RandomizationConfig {
         self.floor_shade > 0.0 || self.track_width > 0.0
     }
 
+    /// Whether the camera image needs post-processing.
+    pub(crate) fn image_on(&self) -> bool {
+        self.brightness > 0.0 || self.contrast > 0.0 || self.pixel_noise > 0.0
+    }
+
+    pub(crate) fn lidar_on(&self) -> bool {
+        self.lidar_noise > 0.0 || self.lidar_dropout > 0.0
+    }
+
     /// Checks every key, and that the camera `camera` (if any) stays valid at the extremes
     /// of its jitter. The road width is checked when the env is built (it needs the track).
     pub fn validate(&self, camera: Option<&CameraConfig>) -> Result<(), ConfigError> {
@@ -304,37 +313,25 @@ pub struct EpisodeRandomization {
     pub steering_time_constant: f64,
 }
 
-/// What the env needs of a config's `[randomization]` every episode and step: the counts
-/// of pre-built variants, and the config itself for the per-episode and per-step keys.
-#[derive(Debug, Clone, Default)]
+/// The pre-built variants of a config's `[randomization]`, which each episode picks from:
+/// the per-episode and per-step keys are read from the config itself.
+#[derive(Debug, Clone)]
 pub(crate) struct Plan {
     pub(crate) rigs: usize,
     /// The floors' road width scales (empty: floors not randomised).
     pub(crate) floor_scales: Vec<f64>,
-    pub(crate) keys: RandomizationConfig,
 }
 
 impl Plan {
-    pub(crate) fn new(cfg: &RandomizationConfig, rigs: usize, floor_scales: Vec<f64>) -> Self {
-        Plan {
-            rigs,
-            floor_scales,
-            keys: cfg.clone(),
-        }
-    }
-
-    /// Whether the camera image needs post-processing.
-    pub(crate) fn image_on(&self) -> bool {
-        let k = &self.keys;
-        k.brightness > 0.0 || k.contrast > 0.0 || k.pixel_noise > 0.0
-    }
-
-    pub(crate) fn lidar_on(&self) -> bool {
-        self.keys.lidar_noise > 0.0 || self.keys.lidar_dropout > 0.0
-    }
-
-    /// This episode's draws, for a car whose `[car]` lags are `speed_tau`, `steer_tau`.
-    pub(crate) fn draw(&self, rng: &mut impl Rng, speed_tau: f64, steer_tau: f64) -> EpisodeRandomization {
+    /// This episode's draws of `keys` (the config the variants were built from), for a car
+    /// whose `[car]` lags are `speed_tau`, `steer_tau`.
+    pub(crate) fn draw(
+        &self,
+        keys: &RandomizationConfig,
+        rng: &mut impl Rng,
+        speed_tau: f64,
+        steer_tau: f64,
+    ) -> EpisodeRandomization {
         let camera_rig = if self.rigs > 1 { rng.gen_range(0..self.rigs) } else { 0 };
         let floor = if self.floor_scales.len() > 1 {
             rng.gen_range(0..self.floor_scales.len())
@@ -345,10 +342,10 @@ impl Plan {
             camera_rig,
             floor,
             track_width_scale: self.floor_scales.get(floor).copied().unwrap_or(1.0),
-            brightness: symmetric(rng, self.keys.brightness),
-            contrast: 1.0 + symmetric(rng, self.keys.contrast),
-            speed_time_constant: speed_tau + up_to(rng, self.keys.speed_lag),
-            steering_time_constant: steer_tau + up_to(rng, self.keys.steering_lag),
+            brightness: symmetric(rng, keys.brightness),
+            contrast: 1.0 + symmetric(rng, keys.contrast),
+            speed_time_constant: speed_tau + up_to(rng, keys.speed_lag),
+            steering_time_constant: steer_tau + up_to(rng, keys.steering_lag),
         }
     }
 }

@@ -58,13 +58,21 @@ pub struct Agent {
     pub env: EnvConfig,
 }
 
-/// The env of one evaluation cell of an agent trained with `agent_env` (see the module
-/// docs): its sensors, car, actions and randomisation on `track` and `race`.
-pub fn scenario_env(agent_env: &EnvConfig, track: &str, race: RaceType, max_steps: u64) -> EnvConfig {
+/// An agent trained with `agent_env` on `track` and `race`, as evaluations and races drive
+/// it: its sensors, car, actions and randomisation; one track, forward, from the start
+/// line, fixed start and direction ([`EnvConfig::for_evaluation`]).
+pub fn agent_on_track(agent_env: &EnvConfig, track: &str, race: RaceType) -> EnvConfig {
     let mut cfg = agent_env.clone().with_race_type(race).for_evaluation();
     cfg.world_name = track.to_string();
     cfg.reverse_dir = false;
     cfg.start_position = 0.0;
+    cfg
+}
+
+/// The env of one evaluation cell (see the module docs): [`agent_on_track`] with env k of
+/// N starting at k/N of the lap.
+pub fn scenario_env(agent_env: &EnvConfig, track: &str, race: RaceType, max_steps: u64) -> EnvConfig {
+    let mut cfg = agent_on_track(agent_env, track, race);
     // Spreads env k's start to k/N of the lap (RacerEnv::new); each env runs one episode.
     cfg.change_start_position = true;
     cfg.max_steps = max_steps.clamp(1, MAX_EVAL_STEPS);
@@ -349,15 +357,7 @@ pub fn markdown(r: &EvalResults) -> String {
 /// The per-track time-trial table with a column group per track: one row per agent (the
 /// three project tracks fit across a page).
 fn tracks_as_columns(r: &EvalResults, agents: &[&str], tracks: &[&str]) -> String {
-    let mut s = String::from("\n## Time trial on every track\n\n| Agent |");
-    for t in tracks {
-        s.push_str(&format!(" {t} Compl. | Prog. (%) | Lap (s) |"));
-    }
-    s.push_str("\n|---|");
-    for _ in tracks {
-        s.push_str("---|---|---|");
-    }
-    s.push('\n');
+    let mut s = per_track_header("Agent", tracks.iter().map(|t| t.to_string()));
     for a in agents {
         s.push_str(&format!("| `{a}` |"));
         for t in tracks {
@@ -374,15 +374,7 @@ fn tracks_as_columns(r: &EvalResults, agents: &[&str], tracks: &[&str]) -> Strin
 /// for columns), then each agent's mean and lowest completion over the tracks other than
 /// its native one: the generalisation summary.
 fn tracks_as_rows(r: &EvalResults, agents: &[&str], tracks: &[&str]) -> String {
-    let mut s = String::from("\n## Time trial on every track\n\n| Track |");
-    for a in agents {
-        s.push_str(&format!(" `{a}` Compl. | Prog. (%) | Lap (s) |"));
-    }
-    s.push_str("\n|---|");
-    for _ in agents {
-        s.push_str("---|---|---|");
-    }
-    s.push('\n');
+    let mut s = per_track_header("Track", agents.iter().map(|a| format!("`{a}`")));
     for t in tracks {
         if agents.iter().all(|a| time_trial_cell(r, a, t).is_none()) {
             continue;
@@ -395,17 +387,14 @@ fn tracks_as_rows(r: &EvalResults, agents: &[&str], tracks: &[&str]) -> String {
         }
         s.push('\n');
     }
-    let others = |a: &str| -> Vec<&EvalCell> {
-        tracks
-            .iter()
-            .filter_map(|t| time_trial_cell(r, a, t))
-            .filter(|c| !c.native)
-            .collect()
-    };
     let mut mean_row = String::from("| **mean, other tracks** |");
     let mut low_row = String::from("| **lowest, other tracks** |");
     for a in agents {
-        let cells = others(a);
+        let cells: Vec<&EvalCell> = tracks
+            .iter()
+            .filter_map(|t| time_trial_cell(r, a, t))
+            .filter(|c| !c.native)
+            .collect();
         let lowest = cells
             .iter()
             .min_by(|x, y| x.completion_rate.mean.total_cmp(&y.completion_rate.mean));
@@ -431,10 +420,39 @@ fn tracks_as_rows(r: &EvalResults, agents: &[&str], tracks: &[&str]) -> String {
     s
 }
 
+/// The heading and header rows of a per-track table: `first`, then a Compl. / Prog. / Lap
+/// column group per label.
+fn per_track_header(first: &str, groups: impl Iterator<Item = String>) -> String {
+    let mut s = format!("\n## Time trial on every track\n\n| {first} |");
+    let mut rule = String::from("|---|");
+    for g in groups {
+        s.push_str(&format!(" {g} Compl. | Prog. (%) | Lap (s) |"));
+        rule.push_str("---|---|---|");
+    }
+    s.push('\n');
+    s.push_str(&rule);
+    s.push('\n');
+    s
+}
+
 fn time_trial_cell<'a>(r: &'a EvalResults, agent: &str, track: &str) -> Option<&'a EvalCell> {
     r.cells
         .iter()
         .find(|c| c.agent == agent && c.scenario == "time_trial" && c.track == track)
+}
+
+/// Checks a set of evaluation tracks before any is driven (a set takes minutes): each
+/// listed once, each a built-in track or a waypoint file that loads. `label(i, track)`
+/// names entry i in the error (the manifest key, or the command-line flag).
+pub fn check_tracks(tracks: &[String], label: impl Fn(usize, &str) -> String) -> anyhow::Result<()> {
+    for (i, t) in tracks.iter().enumerate() {
+        if tracks[..i].contains(t) {
+            anyhow::bail!("{} is listed twice: expected each track once", label(i, t));
+        }
+        racer_sim::track::Track::resolve(t, Default::default())
+            .map_err(|e| anyhow::anyhow!("{}: {e} (`racer tracks` lists the built-in ones)", label(i, t)))?;
+    }
+    Ok(())
 }
 
 /// Writes `dir/results.json` and `dir/results.md`.

@@ -474,16 +474,9 @@ impl Manifest {
                     let Some(t) = v.as_str() else {
                         bail!("{file}: `final_eval_tracks[{i}]` = {v}: expected a track name or waypoint file");
                     };
-                    if tracks.iter().any(|x| x == t) {
-                        bail!("{file}: `final_eval_tracks[{i}]` = {t:?} is listed twice: expected each track once");
-                    }
-                    racer_sim::track::Track::resolve(t, Default::default()).map_err(|e| {
-                        anyhow!(
-                            "{file}: `final_eval_tracks[{i}]` = {t:?}: {e} (`racer tracks` lists the built-in ones)"
-                        )
-                    })?;
                     tracks.push(t.to_string());
                 }
+                crate::evaluation::check_tracks(&tracks, |i, t| format!("{file}: `final_eval_tracks[{i}]` = {t:?}"))?;
                 tracks
             }
             Some(v) => bail!("{file}: `final_eval_tracks` = {v}: expected a non-empty list of track names"),

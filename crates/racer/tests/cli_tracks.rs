@@ -280,7 +280,7 @@ fn eval_on_a_set_of_tracks_writes_one_row_per_track() {
     };
     // A repeated or unknown track is refused before anything is driven or written.
     for (tracks, says) in [
-        ("Oval_track,Oval_track", "\"Oval_track\" is given twice"),
+        ("Oval_track,Oval_track", "\"Oval_track\" is listed twice"),
         ("Oval_track,no_such_track", "no_such_track"),
     ] {
         let o = run(tracks);

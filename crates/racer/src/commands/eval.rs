@@ -66,14 +66,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     });
     let mut agent = Agent::load(&name, &args.checkpoint, args.config.as_deref())?;
     super::apply_randomization(&mut agent.env, args.randomization.as_deref())?;
-    // Every track is checked before the first one is driven (a set takes minutes).
-    for (i, track) in args.track.iter().enumerate() {
-        if args.track[..i].contains(track) {
-            anyhow::bail!("--track {track:?} is given twice: expected each track once");
-        }
-        racer_sim::track::Track::resolve(track, Default::default())
-            .map_err(|e| anyhow::anyhow!("--track {track:?}: {e} (`racer tracks` lists the built-in ones)"))?;
-    }
+    crate::evaluation::check_tracks(&args.track, |_, t| format!("--track {t:?}"))?;
     let mut cells = Vec::with_capacity(args.track.len());
     for track in &args.track {
         let native = agent.env.race_type() == args.race_type && agent.env.world_name == *track;

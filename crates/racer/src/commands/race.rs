@@ -240,12 +240,8 @@ pub fn agent_name(checkpoint: &Path) -> String {
 /// The race's env: the agent's sensors and actions on `track`, fixed start at the line,
 /// fixed direction (DeepRacer evaluations start every race at the start line).
 pub fn race_env(agent_env: &EnvConfig, track: &str, race: RaceType, reverse: bool) -> EnvConfig {
-    let mut cfg = agent_env.clone().with_race_type(race).for_evaluation();
-    cfg.world_name = track.to_string();
+    let mut cfg = crate::evaluation::agent_on_track(agent_env, track, race);
     cfg.reverse_dir = reverse;
-    cfg.start_position = 0.0;
-    cfg.change_start_position = false;
-    cfg.alternate_driving_direction = false;
     cfg
 }
 
