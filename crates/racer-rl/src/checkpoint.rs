@@ -181,6 +181,17 @@ fn diff_layout(ckpt: &[(String, Vec<i64>)], now: &[(String, Vec<i64>)]) -> Optio
         .map(|(n, _)| format!("checkpoint variable '{n}' has no place in this network"))
 }
 
+/// The checkpoint's weight tensors, after checking the file against its recorded checksum.
+fn read_weights(json: &Path, meta: &CheckpointMeta) -> Result<Vec<(String, Tensor)>, RlError> {
+    let dir = json.parent().unwrap_or(Path::new("."));
+    let wpath = dir.join(&meta.weights);
+    verify(dir, &meta.weights, meta)?;
+    Tensor::read_safetensors(&wpath).map_err(|e| RlError::CheckpointMismatch {
+        path: json.into(),
+        what: format!("weights {}: {e}", wpath.display()),
+    })
+}
+
 /// Copies a checkpoint's weights into `vs` after checking the file's checksum and that every
 /// variable exists with the same shape on both sides.
 fn load_weights(vs: &nn::VarStore, json: &Path, meta: &CheckpointMeta, device: tch::Device) -> Result<(), RlError> {
@@ -191,11 +202,7 @@ fn load_weights(vs: &nn::VarStore, json: &Path, meta: &CheckpointMeta, device: t
     if let Some(d) = diff_layout(&meta.layout, &Policy::layout(vs)) {
         return Err(mismatch(d));
     }
-    let dir = json.parent().unwrap_or(Path::new("."));
-    let wpath = dir.join(&meta.weights);
-    verify(dir, &meta.weights, meta)?;
-    let tensors =
-        Tensor::read_safetensors(&wpath).map_err(|e| mismatch(format!("weights {}: {e}", wpath.display())))?;
+    let tensors = read_weights(json, meta)?;
     let vars = vs.variables();
     for (name, value) in &tensors {
         let Some(dst) = vars.get(name) else {
@@ -223,6 +230,105 @@ fn load_weights(vs: &nn::VarStore, json: &Path, meta: &CheckpointMeta, device: t
         }
     });
     Ok(())
+}
+
+/// How a warm start fitted a checkpoint's network into a larger one (see
+/// [`Trainer::warm_start`]). Both lists are empty when the two networks are the same.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct WarmStart {
+    /// First-layer weights widened for a longer frame stack: the checkpoint's weights on the
+    /// newest frames, zeros on the older ones.
+    pub widened: Vec<String>,
+    /// Variables left at their fresh initialisation: the GRU the checkpoint lacks and, since
+    /// they now read the GRU's output rather than the encoder's, the actor and critic heads.
+    pub fresh: Vec<String>,
+}
+
+/// Whether `name` is a head layer that reads the latent (the actor's `log_std` reads nothing).
+fn reads_latent(name: &str) -> bool {
+    (name.starts_with("actor.") || name.starts_with("critic.")) && name != "actor.log_std"
+}
+
+/// [`load_weights`] for a warm start into a network that may have grown: a longer frame
+/// stack (`policy.frame_stack`) or a GRU the checkpoint has not (`policy.gru_hidden`).
+/// Anything else that differs is an error naming the variable.
+fn fit_weights(
+    vs: &nn::VarStore,
+    json: &Path,
+    meta: &CheckpointMeta,
+    now: &crate::policy::PolicyConfig,
+) -> Result<WarmStart, RlError> {
+    let mismatch = |what: String| RlError::CheckpointMismatch {
+        path: json.into(),
+        what,
+    };
+    let was = &meta.config.policy;
+    let (k_was, k_now) = (was.frame_stack as i64, now.frame_stack as i64);
+    if k_now < k_was {
+        return Err(mismatch(format!(
+            "the checkpoint's network stacks {k_was} frames, this one {k_now}: a warm start can add frames, not drop them"
+        )));
+    }
+    let memory_added = was.gru_hidden == 0 && now.gru_hidden > 0;
+    if was.gru_hidden > 0 && now.gru_hidden != was.gru_hidden {
+        return Err(mismatch(format!(
+            "the checkpoint's network has a GRU of {}, this one {}: a warm start can add a GRU to a \
+             feed-forward network, not remove or resize one",
+            was.gru_hidden, now.gru_hidden
+        )));
+    }
+    let tensors = read_weights(json, meta)?;
+    let vars = vs.variables();
+    if let Some((name, _)) = tensors.iter().find(|(n, _)| !vars.contains_key(n)) {
+        return Err(mismatch(format!(
+            "checkpoint variable '{name}' has no place in this network"
+        )));
+    }
+    let mut fit = WarmStart::default();
+    let mut names: Vec<&String> = vars.keys().collect();
+    names.sort();
+    tch::no_grad(|| {
+        for name in names {
+            let mut dst = vars[name].shallow_clone();
+            let fresh = memory_added && (name.starts_with("memory.") || reads_latent(name));
+            let src = tensors.iter().find(|(n, _)| n == name).map(|(_, t)| t);
+            let src = match (fresh, src) {
+                (true, _) => {
+                    fit.fresh.push(name.clone());
+                    continue;
+                }
+                (false, None) => {
+                    return Err(mismatch(format!(
+                        "network variable '{name}' is missing from the weights file"
+                    )))
+                }
+                (false, Some(src)) => src.to_device(dst.device()),
+            };
+            let (have, want) = (src.size(), dst.size());
+            if have == want {
+                dst.copy_(&src);
+                continue;
+            }
+            // A first layer reads every frame of the stack, oldest first: the checkpoint's
+            // frames become the newest ones and the older frames get zero weights, so the
+            // network computes what the checkpoint's did, whatever the older frames hold.
+            let widened = have.len() >= 2
+                && have.len() == want.len()
+                && have[0] == want[0]
+                && have[2..] == want[2..]
+                && have[1] * k_now == want[1] * k_was;
+            if !widened {
+                return Err(mismatch(format!(
+                    "variable '{name}' has shape {have:?} in the file, {want:?} here"
+                )));
+            }
+            let _ = dst.zero_();
+            dst.narrow(1, want[1] - have[1], have[1]).copy_(&src);
+            fit.widened.push(name.clone());
+        }
+        Ok(())
+    })?;
+    Ok(fit)
 }
 
 /// A checkpoint's network, ready to act: what evaluation, video and export need, without
@@ -342,9 +448,28 @@ impl Trainer {
         Ok(t)
     }
 
-    /// Loads a checkpoint into this trainer. The network and observation layout must fit,
-    /// else [`RlError::CheckpointMismatch`] names the first difference.
+    /// Loads a checkpoint into this trainer. The observation layout must fit, and the
+    /// network too (exactly for [`LoadMode::Resume`]; for [`LoadMode::WeightsOnly`] it may
+    /// have grown, as [`Trainer::warm_start`] says), else [`RlError::CheckpointMismatch`]
+    /// names the first difference.
     pub fn load(&mut self, json: &Path, mode: LoadMode) -> Result<(), RlError> {
+        self.load_fitted(json, mode).map(|_| ())
+    }
+
+    /// A warm start (paper §4.1, `init_from`; [`LoadMode::WeightsOnly`]): the checkpoint's
+    /// weights, a fresh Adam and counters at 0. This network may be the checkpoint's grown
+    /// in two ways, so a feed-forward agent can be the start of a memory one:
+    /// - a longer frame stack: each first layer gets the checkpoint's weights on the newest
+    ///   frames and zeros on the older ones, so it starts acting exactly as the checkpoint;
+    /// - a GRU added (`gru_hidden > 0` here, 0 in the checkpoint): the encoder loads, the GRU
+    ///   and the heads that read it start fresh.
+    ///
+    /// Returns which variables were widened and which left fresh.
+    pub fn warm_start(&mut self, json: &Path) -> Result<WarmStart, RlError> {
+        self.load_fitted(json, LoadMode::WeightsOnly)
+    }
+
+    fn load_fitted(&mut self, json: &Path, mode: LoadMode) -> Result<WarmStart, RlError> {
         let meta = read_meta(json)?;
         let mismatch = |what: String| RlError::CheckpointMismatch {
             path: json.into(),
@@ -355,7 +480,13 @@ impl Trainer {
             (&self.obs_spec, &self.action_spec),
         )
         .map_err(mismatch)?;
-        load_weights(&self.vs, json, &meta, self.device)?;
+        let fit = match mode {
+            LoadMode::Resume => {
+                load_weights(&self.vs, json, &meta, self.device)?;
+                WarmStart::default()
+            }
+            LoadMode::WeightsOnly => fit_weights(&self.vs, json, &meta, &self.config.policy)?,
+        };
         let dir = json.parent().unwrap_or(Path::new("."));
         match mode {
             LoadMode::WeightsOnly => {
@@ -391,6 +522,6 @@ impl Trainer {
             }
         }
         self.reset_rollout_state();
-        Ok(())
+        Ok(fit)
     }
 }

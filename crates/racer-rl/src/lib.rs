@@ -35,7 +35,7 @@ pub mod rollout;
 pub mod run;
 pub mod tensorboard;
 
-pub use checkpoint::{CheckpointMeta, LoadMode};
+pub use checkpoint::{CheckpointMeta, LoadMode, WarmStart};
 pub use device::DeviceChoice;
 pub use error::RlError;
 pub use eval::{evaluate, EvalStats};

@@ -6,6 +6,7 @@ use racer_rl::envs::CartPole;
 use racer_rl::policy::{ObsTensors, PolicyConfig};
 use racer_rl::{DeviceChoice, LoadMode, PpoConfig, RlError, Trainer, TrainerConfig};
 use racer_sim::vector::{ActionSpec, ObsBatch, ObsDtype, ObsSpec, VectorEnv};
+use tch::Tensor;
 
 fn small_config(seed: u64) -> TrainerConfig {
     TrainerConfig {
@@ -125,6 +126,88 @@ fn mismatched_checkpoint_is_a_typed_error() {
     assert!(matches!(
         Trainer::resume(&dir.join("missing.json")),
         Err(RlError::Io { .. })
+    ));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn warm_start_grows_a_feed_forward_network_into_a_frame_stack_or_a_gru() {
+    let mut env = CartPole::new(4);
+    let mut ff = Trainer::new(small_config(5), env.observation_spec(), env.action_spec()).unwrap();
+    ff.train_iteration(&mut env).unwrap();
+    let dir = tmp("grow");
+    let json = ff.save_checkpoint(&dir, "ff", None).unwrap();
+    let probe = env.reset(99).clone();
+    let newest = ObsTensors::from_batch(&probe, ff.device());
+    let (spec, act) = (env.observation_spec().clone(), env.action_spec().clone());
+    let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-6 * (1.0 + x.abs()));
+
+    // A 3-frame stack acts as the checkpoint did, whatever the two older frames hold.
+    let mut cfg = small_config(9);
+    cfg.policy.frame_stack = 3;
+    let mut stack = Trainer::new(cfg.clone(), &spec, &act).unwrap();
+    let older = || Tensor::randn(newest.f32.size(), (tch::Kind::Float, ff.device())) * 3.0;
+    let stacked = ObsTensors {
+        f32: Tensor::cat(&[older(), older(), newest.f32.shallow_clone()], 1),
+        u8: Tensor::cat(&[&newest.u8, &newest.u8, &newest.u8], 1),
+    };
+    let run = |t: &Trainer, obs: &ObsTensors| {
+        tch::no_grad(|| {
+            let o = t.policy().forward(obs);
+            let mut v = Vec::<f32>::try_from(o.dist.flatten(0, -1)).unwrap();
+            v.extend(Vec::<f32>::try_from(o.value).unwrap());
+            v
+        })
+    };
+    let want = run(&ff, &newest);
+    assert!(
+        !close(&run(&stack, &stacked), &want),
+        "a fresh stack must differ, else the check says nothing"
+    );
+    let fit = stack.warm_start(&json).unwrap();
+    assert_eq!(fit.widened, vec!["encoder.mlp.0.weight".to_string()]);
+    assert!(fit.fresh.is_empty(), "{:?}", fit.fresh);
+    assert!(close(&run(&stack, &stacked), &want));
+    assert_eq!(stack.iteration(), 0);
+
+    // A GRU: the encoder loads; the GRU and the heads that read it start fresh.
+    let mut cfg = small_config(9);
+    cfg.policy.gru_hidden = 16;
+    let mut gru = Trainer::new(cfg, &spec, &act).unwrap();
+    let fit = gru.warm_start(&json).unwrap();
+    assert!(fit.widened.is_empty());
+    for name in [
+        "memory.weight_ih",
+        "memory.bias_hh",
+        "actor.out.weight",
+        "critic.hidden.0.weight",
+    ] {
+        assert!(fit.fresh.iter().any(|n| n == name), "{name} not in {:?}", fit.fresh);
+    }
+    assert!(!fit.fresh.iter().any(|n| n.starts_with("encoder.")), "{:?}", fit.fresh);
+    let var = |t: &Trainer, name: &str| Vec::<f32>::try_from(t.var_store().variables()[name].flatten(0, -1)).unwrap();
+    assert_eq!(var(&gru, "encoder.mlp.0.weight"), var(&ff, "encoder.mlp.0.weight"));
+    assert_ne!(var(&gru, "actor.out.weight"), var(&ff, "actor.out.weight"));
+
+    // Shrinking is an error that says what: a GRU removed, frames dropped.
+    let gru_json = gru.save_checkpoint(&dir, "gru", None).unwrap();
+    let mut back = Trainer::new(small_config(9), &spec, &act).unwrap();
+    match back.warm_start(&gru_json) {
+        Err(RlError::CheckpointMismatch { what, .. }) => assert!(what.contains("GRU"), "{what}"),
+        other => panic!("expected a mismatch, got {other:?}"),
+    }
+    let stack_json = stack.save_checkpoint(&dir, "stack", None).unwrap();
+    match back.warm_start(&stack_json) {
+        Err(RlError::CheckpointMismatch { what, .. }) => assert!(what.contains("3 frames"), "{what}"),
+        other => panic!("expected a mismatch, got {other:?}"),
+    }
+    // Resume stays exact: a grown network does not resume a smaller run.
+    let mut cfg = small_config(9);
+    cfg.policy.frame_stack = 3;
+    let mut exact = Trainer::new(cfg, &spec, &act).unwrap();
+    assert!(matches!(
+        exact.load(&json, LoadMode::Resume),
+        Err(RlError::CheckpointMismatch { .. })
     ));
     let _ = std::fs::remove_dir_all(dir);
 }

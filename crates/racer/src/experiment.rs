@@ -799,6 +799,65 @@ ppo.learning_rate = 1e-3
     }
 
     #[test]
+    fn memory_h2b_toml_grows_one_feed_forward_agent_into_a_frame_stack_and_a_gru() {
+        use racer_rl::{Trainer, TrainerConfig, WarmStart};
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let dir = std::env::temp_dir().join(format!("racer-memory-h2b-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        // An untrained gen_dr (the paper's network, as generalization.toml builds it)
+        // stands in for the trained one the manifest starts from. (Its manifest's fast
+        // agents train on a Python reward, checked when it is read.)
+        racer_python::install();
+        let gen = Manifest::from_file(&root.join("generalization.toml")).unwrap();
+        let trainer = |e: &Experiment| {
+            let shared = racer_sim::env::EnvShared::new(&e.env).unwrap();
+            let cfg = TrainerConfig {
+                ppo: e.ppo.clone(),
+                policy: e.policy.clone(),
+                seed: e.seed,
+                device: DeviceChoice::Cpu,
+            };
+            Trainer::new(cfg, shared.obs_spec(), &shared.action_space().spec()).unwrap()
+        };
+        let tt = trainer(gen.get("gen_dr").unwrap());
+        let ckpt = tt.save_checkpoint(&dir, "iter_000000", None).unwrap();
+        let text = std::fs::read_to_string(root.join("memory_h2b.toml")).unwrap();
+        let key = "init_from = \"runs/generalization/gen_dr\"";
+        assert!(text.contains(key));
+        let text = text.replace(key, &format!("init_from = {:?}", ckpt.display().to_string()));
+        let m = Manifest::from_str(&text, "memory_h2b.toml").unwrap();
+        let names: Vec<&str> = m.experiments.iter().map(|e| e.name.as_str()).collect();
+        assert_eq!(names, ["h2b_ff", "h2b_stack4", "h2b_gru"]);
+        for e in &m.experiments {
+            assert_eq!(e.race_type, Some(RaceType::HeadToBot), "{}", e.name);
+            let fit = trainer(e)
+                .warm_start(&ckpt)
+                .unwrap_or_else(|err| panic!("{}: {err}", e.name));
+            match e.name.as_str() {
+                "h2b_ff" => assert_eq!(fit, WarmStart::default()),
+                "h2b_stack4" => {
+                    // Every first layer, of both eyes and of the LiDAR, reads the stack.
+                    assert_eq!(
+                        fit.widened,
+                        [
+                            "encoder.lidar.conv1.weight",
+                            "encoder.stereo.left.conv1.weight",
+                            "encoder.stereo.right.conv1.weight"
+                        ]
+                    );
+                    assert!(fit.fresh.is_empty(), "{:?}", fit.fresh);
+                }
+                _ => {
+                    assert!(fit.widened.is_empty(), "{:?}", fit.widened);
+                    assert!(fit.fresh.iter().any(|n| n == "memory.weight_hh"), "{:?}", fit.fresh);
+                    assert!(fit.fresh.iter().all(|n| !n.starts_with("encoder.")), "{:?}", fit.fresh);
+                }
+            }
+        }
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
     fn race_keys_default_and_are_checked() {
         let m = manifest(&with("[[experiment]]\nname = \"a\"\n")).unwrap();
         assert_eq!((m.race_laps, m.race_checkpoints), (3, false));

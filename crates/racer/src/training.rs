@@ -25,7 +25,7 @@ use crate::experiment::Experiment;
 use crate::run_lock::RunLock;
 use anyhow::{bail, Context};
 use racer_rl::run::{run, EnvFactory, RunOptions};
-use racer_rl::{LoadMode, MetricsLogger, Trainer, TrainerConfig};
+use racer_rl::{MetricsLogger, Trainer, TrainerConfig};
 use racer_sim::env::EnvShared;
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::VectorEnv;
@@ -228,10 +228,26 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
             let spec = shared.obs_spec().clone();
             let mut t = Trainer::new(cfg, &spec, &shared.action_space().spec())?;
             if let Some(init) = init {
-                t.load(init, LoadMode::WeightsOnly)
+                let fit = t
+                    .warm_start(init)
                     .with_context(|| format!("warm-starting `{}` from {}", exp.name, init.display()))?;
                 t.save_checkpoint(&ckdir, "iter_000000", Some(model_metadata.clone()))?;
                 println!("{}: warm start from {} (weights only)", exp.name, init.display());
+                if !fit.widened.is_empty() {
+                    println!(
+                        "{}: widened for {} frames (older frames weighted 0): {}",
+                        exp.name,
+                        exp.policy.frame_stack,
+                        fit.widened.join(", ")
+                    );
+                }
+                if !fit.fresh.is_empty() {
+                    println!(
+                        "{}: new in this network, left fresh: {}",
+                        exp.name,
+                        fit.fresh.join(", ")
+                    );
+                }
             }
             t
         }
