@@ -193,43 +193,16 @@ fn read_weights(json: &Path, meta: &CheckpointMeta) -> Result<Vec<(String, Tenso
 }
 
 /// Copies a checkpoint's weights into `vs` after checking the file's checksum and that every
-/// variable exists with the same shape on both sides.
-fn load_weights(vs: &nn::VarStore, json: &Path, meta: &CheckpointMeta, device: tch::Device) -> Result<(), RlError> {
-    let mismatch = |what: String| RlError::CheckpointMismatch {
-        path: json.into(),
-        what,
-    };
+/// variable exists with the same shape on both sides: [`fit_weights`] allowing no growth
+/// (the checkpoint's own policy config), after naming a layout difference from the JSON.
+fn load_weights(vs: &nn::VarStore, json: &Path, meta: &CheckpointMeta) -> Result<(), RlError> {
     if let Some(d) = diff_layout(&meta.layout, &Policy::layout(vs)) {
-        return Err(mismatch(d));
+        return Err(RlError::CheckpointMismatch {
+            path: json.into(),
+            what: d,
+        });
     }
-    let tensors = read_weights(json, meta)?;
-    let vars = vs.variables();
-    for (name, value) in &tensors {
-        let Some(dst) = vars.get(name) else {
-            return Err(mismatch(format!(
-                "checkpoint variable '{name}' has no place in this network"
-            )));
-        };
-        if dst.size() != value.size() {
-            return Err(mismatch(format!(
-                "variable '{name}' has shape {:?} in the file, {:?} here",
-                value.size(),
-                dst.size()
-            )));
-        }
-    }
-    if let Some(name) = vars.keys().find(|name| !tensors.iter().any(|(n, _)| n == *name)) {
-        return Err(mismatch(format!(
-            "network variable '{name}' is missing from the weights file"
-        )));
-    }
-    tch::no_grad(|| {
-        for (name, value) in &tensors {
-            let mut dst = vars[name].shallow_clone();
-            dst.copy_(&value.to_device(device));
-        }
-    });
-    Ok(())
+    fit_weights(vs, json, meta, &meta.config.policy).map(|_| ())
 }
 
 /// How a warm start fitted a checkpoint's network into a larger one (see
@@ -249,9 +222,11 @@ fn reads_latent(name: &str) -> bool {
     (name.starts_with("actor.") || name.starts_with("critic.")) && name != "actor.log_std"
 }
 
-/// [`load_weights`] for a warm start into a network that may have grown: a longer frame
-/// stack (`policy.frame_stack`) or a GRU the checkpoint has not (`policy.gru_hidden`).
-/// Anything else that differs is an error naming the variable.
+/// Copies a checkpoint's weights into `vs`, a network that may have grown from the
+/// checkpoint's by what `now` (this network's policy config) adds: a longer frame stack
+/// (`policy.frame_stack`) or a GRU the checkpoint has not (`policy.gru_hidden`). Anything
+/// else that differs is an error naming the variable; `now` = the checkpoint's own config
+/// allows no growth.
 fn fit_weights(
     vs: &nn::VarStore,
     json: &Path,
@@ -355,7 +330,7 @@ impl LoadedPolicy {
             &meta.action_spec,
             &meta.config.policy,
         )?;
-        load_weights(&vs, json, &meta, device)?;
+        load_weights(&vs, json, &meta)?;
         Ok(LoadedPolicy {
             policy,
             meta,
@@ -480,16 +455,10 @@ impl Trainer {
             (&self.obs_spec, &self.action_spec),
         )
         .map_err(mismatch)?;
-        let fit = match mode {
-            LoadMode::Resume => {
-                load_weights(&self.vs, json, &meta, self.device)?;
-                WarmStart::default()
-            }
-            LoadMode::WeightsOnly => fit_weights(&self.vs, json, &meta, &self.config.policy)?,
-        };
         let dir = json.parent().unwrap_or(Path::new("."));
-        match mode {
+        let fit = match mode {
             LoadMode::WeightsOnly => {
+                let fit = fit_weights(&self.vs, json, &meta, &self.config.policy)?;
                 self.optimizer = Adam::new(
                     self.vs.variables().into_iter().collect(),
                     self.config.ppo.learning_rate,
@@ -498,8 +467,10 @@ impl Trainer {
                 self.iteration = 0;
                 self.global_step = 0;
                 self.window = Default::default();
+                fit
             }
             LoadMode::Resume => {
+                load_weights(&self.vs, json, &meta)?;
                 let opath = dir.join(&meta.optimizer);
                 verify(dir, &meta.optimizer, &meta)?;
                 let moments = Tensor::read_safetensors(&opath)
@@ -519,8 +490,9 @@ impl Trainer {
                 self.iteration = meta.iteration;
                 self.global_step = meta.global_step;
                 self.window.episodes = meta.episode_window.iter().cloned().collect();
+                WarmStart::default()
             }
-        }
+        };
         self.reset_rollout_state();
         Ok(fit)
     }
