@@ -743,7 +743,14 @@ ppo.learning_rate = 1e-3
         // (ablation_part2.toml starts from a trained checkpoint, so it needs a run first).
         // fast.toml's reward is a Python file, as the program checks it.
         racer_python::install();
-        for name in ["paper", "quick", "fast", "fast_discrete", "generalization"] {
+        for name in [
+            "paper",
+            "quick",
+            "fast",
+            "fast_discrete",
+            "fast_wide_lownoise",
+            "generalization",
+        ] {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{name}.toml"));
             let m = Manifest::from_file(&path).unwrap_or_else(|e| panic!("{name}: {e:#}"));
             assert!(!m.experiments.is_empty(), "{name}");
@@ -759,6 +766,23 @@ ppo.learning_rate = 1e-3
         assert_eq!(e.car.model, racer_sim::car::CarModel::Dynamic);
         assert_eq!(e.action_space.type_name(), "continuous");
         assert_eq!((fast.race_laps, fast.race_checkpoints), (20, true));
+        // fast_wide_lownoise.toml is fast.toml's fast_wide with less exploration noise and
+        // nothing else changed but the stage's length and how often it is checkpointed.
+        let lownoise =
+            Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/fast_wide_lownoise.toml"))
+                .unwrap();
+        let wide = fast.get("fast_wide").unwrap();
+        let mut quiet = lownoise.get("fast_wide_lownoise").unwrap().clone();
+        assert_eq!((quiet.policy.log_std_init, quiet.ppo.ent_coef), (-1.2, 0.0));
+        assert_ne!((wide.policy.log_std_init, wide.ppo.ent_coef), (-1.2, 0.0));
+        quiet.policy.log_std_init = wide.policy.log_std_init;
+        quiet.ppo.ent_coef = wide.ppo.ent_coef;
+        quiet.name.clone_from(&wide.name);
+        quiet.iterations = wide.iterations;
+        quiet.ppo.total_iterations = wide.ppo.total_iterations;
+        quiet.checkpoint_interval = wide.checkpoint_interval;
+        assert_eq!(&quiet, wide);
+        assert_eq!((lownoise.race_laps, lownoise.race_checkpoints), (20, true));
         let discrete =
             Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/fast_discrete.toml"))
                 .unwrap();
