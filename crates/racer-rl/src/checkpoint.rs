@@ -21,6 +21,7 @@ use crate::adam::Adam;
 use crate::files::{sha256_file, write_atomic_with};
 use crate::policy::Policy;
 use crate::ppo::{Trainer, TrainerConfig, WindowEpisode};
+use crate::reward_scale::RunningMeanStd;
 use crate::RlError;
 
 /// Format version of [`CheckpointMeta`].
@@ -56,6 +57,9 @@ pub struct CheckpointMeta {
     /// first, so a resumed run logs what an uninterrupted one logs.
     #[serde(default)]
     pub episode_window: Vec<WindowEpisode>,
+    /// `ppo.normalize_reward`'s running return statistics (absent when it is off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reward_stats: Option<RunningMeanStd>,
 }
 
 /// How [`Trainer::load`] uses a checkpoint.
@@ -404,6 +408,11 @@ impl Trainer {
             layout: Policy::layout(&self.vs),
             sha256,
             episode_window: self.window.episodes.iter().cloned().collect(),
+            reward_stats: self
+                .config
+                .ppo
+                .normalize_reward
+                .then(|| self.reward_scaler.stats.clone()),
         };
         let json = dir.join(format!("{stem}.json"));
         let text = serde_json::to_string_pretty(&meta).map_err(|e| RlError::Json {
@@ -467,6 +476,8 @@ impl Trainer {
                 self.iteration = 0;
                 self.global_step = 0;
                 self.window = Default::default();
+                // A new stage may score with another reward: its scale is learned afresh.
+                self.reward_scaler = Default::default();
                 fit
             }
             LoadMode::Resume => {
@@ -490,6 +501,7 @@ impl Trainer {
                 self.iteration = meta.iteration;
                 self.global_step = meta.global_step;
                 self.window.episodes = meta.episode_window.iter().cloned().collect();
+                self.reward_scaler.stats = meta.reward_stats.clone().unwrap_or_default();
                 WarmStart::default()
             }
         };

@@ -31,6 +31,7 @@ pub mod gae;
 pub mod metrics;
 pub mod policy;
 pub mod ppo;
+pub mod reward_scale;
 pub mod rollout;
 pub mod run;
 pub mod tensorboard;

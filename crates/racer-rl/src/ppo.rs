@@ -17,6 +17,7 @@ use tch::{nn, Kind, Tensor};
 use crate::adam::Adam;
 use crate::gae::compute_gae;
 use crate::policy::{ActionKind, ObsTensors, Policy, PolicyConfig};
+use crate::reward_scale::RewardScaler;
 use crate::rollout::{RolloutBatch, RolloutBuffer};
 use crate::{DeviceChoice, RlError};
 
@@ -59,6 +60,9 @@ pub struct PpoConfig {
     pub target_kl: Option<f64>,
     /// Normalise advantages per minibatch (true).
     pub normalize_advantage: bool,
+    /// Scale rewards by the running spread of the discounted return, clipped to ±10
+    /// (false; SB3's `VecNormalize(norm_reward=True)`): see [`crate::reward_scale`].
+    pub normalize_reward: bool,
     /// Episodes in the window behind `rollout/ep_rew_mean` etc. (100, as SB3).
     pub stats_window: usize,
 }
@@ -82,6 +86,7 @@ impl Default for PpoConfig {
             total_iterations: 200,
             target_kl: Some(0.05),
             normalize_advantage: true,
+            normalize_reward: false,
             stats_window: 100,
         }
     }
@@ -575,6 +580,8 @@ pub struct Trainer {
     next_obs: Option<ObsBatch>,
     act_buf: ActBuffers,
     pub(crate) window: EpisodeWindow,
+    /// `ppo.normalize_reward`'s running statistics and per-env returns.
+    pub(crate) reward_scaler: RewardScaler,
 }
 
 impl Trainer {
@@ -604,6 +611,7 @@ impl Trainer {
             next_obs: None,
             act_buf: ActBuffers::default(),
             window: EpisodeWindow::default(),
+            reward_scaler: RewardScaler::default(),
         })
     }
 
@@ -651,6 +659,7 @@ impl Trainer {
     pub fn reset_rollout_state(&mut self) {
         self.next_obs = None;
         self.act_buf.clear_memory();
+        self.reward_scaler.reset_returns();
     }
 
     /// Acts for a batch of observations with the trainer's RNG (see [`act`]).
@@ -820,6 +829,11 @@ impl Trainer {
                 if step.truncated[i] && !step.terminated[i] {
                     trunc_rows.push(i);
                 }
+            }
+            // Scaled before the bootstrap below, which is already in the critic's (scaled) units.
+            if cfg.normalize_reward {
+                let (rewards, dones) = (&mut buffer.rewards[k..k + num_envs], &buffer.dones[k..k + num_envs]);
+                self.reward_scaler.scale(rewards, dones, cfg.gamma);
             }
             // Truncation bootstrap (SB3): r += γ·V(final_obs); the step stays done for GAE.
             if !trunc_rows.is_empty() {

@@ -4,6 +4,7 @@
 use racer_rl::checkpoint::{latest_in, read_meta};
 use racer_rl::envs::CartPole;
 use racer_rl::policy::{ObsTensors, PolicyConfig};
+use racer_rl::reward_scale::RunningMeanStd;
 use racer_rl::{DeviceChoice, LoadMode, PpoConfig, RlError, Trainer, TrainerConfig};
 use racer_sim::vector::{ActionSpec, ObsBatch, ObsDtype, ObsSpec, VectorEnv};
 use tch::Tensor;
@@ -84,6 +85,46 @@ fn save_load_resume_and_warm_start() {
     let d = Trainer::resume(&json).unwrap();
     assert_eq!(outputs(&c, &probe), outputs(&d, &probe));
     assert_eq!(a_json.layout.len(), 10);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn resume_restores_the_reward_scale_and_a_warm_start_learns_it_afresh() {
+    let mut cfg = small_config(9);
+    cfg.ppo.normalize_reward = true;
+    let mut env = CartPole::new(4);
+    let mut a = Trainer::new(cfg.clone(), env.observation_spec(), env.action_spec()).unwrap();
+    for _ in 0..3 {
+        a.train_iteration(&mut env).unwrap();
+    }
+    let dir = tmp("reward-scale");
+    let json = a.save_checkpoint(&dir, "iter_000003", None).unwrap();
+    let stats = read_meta(&json)
+        .unwrap()
+        .reward_stats
+        .expect("normalize_reward stores its statistics");
+    // 192 returns seen; CartPole pays 1 a step, so its discounted returns spread out.
+    assert!((stats.count - 192.0).abs() < 1e-3, "{stats:?}");
+    assert!(stats.var > 1.0, "{stats:?}");
+
+    // Resumed, the next iteration is the uninterrupted one's: the critic's targets are
+    // scaled by the same statistics.
+    let mut b = Trainer::resume(&json).unwrap();
+    a.reset_rollout_state();
+    let sa = a.train_iteration(&mut CartPole::new(4)).unwrap();
+    let sb = b.train_iteration(&mut CartPole::new(4)).unwrap();
+    assert_eq!(sa.mean, sb.mean);
+
+    // Warm-started, the scale is learned again (the new stage may have another reward).
+    let mut c = Trainer::new(cfg, env.observation_spec(), env.action_spec()).unwrap();
+    c.load(&json, LoadMode::WeightsOnly).unwrap();
+    let warm = c.save_checkpoint(&dir, "warm", None).unwrap();
+    assert_eq!(read_meta(&warm).unwrap().reward_stats, Some(RunningMeanStd::default()));
+
+    // Off (the default), nothing is stored.
+    let plain = Trainer::new(small_config(9), env.observation_spec(), env.action_spec()).unwrap();
+    let json = plain.save_checkpoint(&dir, "plain", None).unwrap();
+    assert!(read_meta(&json).unwrap().reward_stats.is_none());
     let _ = std::fs::remove_dir_all(dir);
 }
 

@@ -882,6 +882,74 @@ ppo.learning_rate = 1e-3
     }
 
     #[test]
+    fn ablation_part2_scale_toml_changes_one_thing_per_stage_against_its_control() {
+        use racer_rl::{Trainer, TrainerConfig};
+        use racer_sim::vector::VectorEnv;
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let dir = std::env::temp_dir().join(format!("racer-part2-scale-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        // Any checkpoint stands in for the trained gen_dr the manifest starts from.
+        let cartpole = racer_rl::envs::CartPole::new(1);
+        let t = Trainer::new(
+            TrainerConfig::default(),
+            cartpole.observation_spec(),
+            cartpole.action_spec(),
+        )
+        .unwrap();
+        let ckpt = t.save_checkpoint(&dir, "iter_000000", None).unwrap();
+        let text = std::fs::read_to_string(root.join("ablation_part2_scale.toml")).unwrap();
+        let key = "init_from = \"runs/generalization/gen_dr\"";
+        assert!(text.contains(key));
+        let text = text.replace(key, &format!("init_from = {:?}", ckpt.display().to_string()));
+        // Its Python reward is checked when the manifest is read.
+        racer_python::install();
+        let file = root.join("ablation_part2_scale.toml").display().to_string();
+        let m = Manifest::from_str(&text, &file).unwrap();
+        let get = |n: &str| m.get(n).unwrap_or_else(|| panic!("no stage {n}")).clone();
+        // Each stage, with its one change undone, is its control.
+        let undo = |mut e: Experiment, control: &Experiment| {
+            e.name.clone_from(&control.name);
+            e.ppo.normalize_reward = control.ppo.normalize_reward;
+            e.env.reward_function.clone_from(&control.env.reward_function);
+            e
+        };
+        let control = get("oa_paper_reward");
+        assert_eq!(control.env.reward_function, "object_avoidance");
+        assert!(!control.ppo.clip_value_loss && !control.ppo.normalize_reward);
+        for (stage, parent, scaled, lanes) in [
+            ("oa_scaled", "oa_paper_reward", true, false),
+            ("oa_lanes", "oa_paper_reward", false, true),
+            ("oa_lanes_scaled", "oa_lanes", true, true),
+        ] {
+            let e = get(stage);
+            assert_eq!(e.ppo.normalize_reward, scaled, "{stage}");
+            assert_eq!(e.env.reward_function.ends_with("avoid_by_lane.py"), lanes, "{stage}");
+            let parent = get(parent);
+            assert_eq!(undo(e, &parent), parent, "{stage} against {}", parent.name);
+        }
+        let h2b = get("h2b_scaled");
+        assert_eq!(
+            (
+                h2b.race_type,
+                h2b.env.reward_function.as_str(),
+                h2b.ppo.normalize_reward
+            ),
+            (Some(RaceType::HeadToBot), "head_to_bot", true)
+        );
+        let h2b_lanes = get("h2b_lanes_scaled");
+        assert!(h2b_lanes.env.reward_function.ends_with("avoid_by_lane.py"));
+        assert_eq!(undo(h2b_lanes, &h2b), h2b);
+        // The longer run continues the best short one, and only that differs.
+        let mut more = get("oa_lanes_scaled_more");
+        let short = get("oa_lanes_scaled");
+        assert_eq!(more.init_from.as_deref(), Some("oa_lanes_scaled"));
+        more.init_from.clone_from(&short.init_from);
+        more.name.clone_from(&short.name);
+        assert_eq!(more, short);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
     fn race_keys_default_and_are_checked() {
         let m = manifest(&with("[[experiment]]\nname = \"a\"\n")).unwrap();
         assert_eq!((m.race_laps, m.race_checkpoints), (3, false));
