@@ -771,17 +771,22 @@ ppo.learning_rate = 1e-3
         let lownoise =
             Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/fast_wide_lownoise.toml"))
                 .unwrap();
-        let wide = fast.get("fast_wide").unwrap();
-        let mut quiet = lownoise.get("fast_wide_lownoise").unwrap().clone();
-        assert_eq!((quiet.policy.log_std_init, quiet.ppo.ent_coef), (-1.2, 0.0));
-        assert_ne!((wide.policy.log_std_init, wide.ppo.ent_coef), (-1.2, 0.0));
-        quiet.policy.log_std_init = wide.policy.log_std_init;
-        quiet.ppo.ent_coef = wide.ppo.ent_coef;
-        quiet.name.clone_from(&wide.name);
-        quiet.iterations = wide.iterations;
-        quiet.ppo.total_iterations = wide.ppo.total_iterations;
-        quiet.checkpoint_interval = wide.checkpoint_interval;
-        assert_eq!(&quiet, wide);
+        for (stage, original) in [
+            ("fast_wide_lownoise", "fast_wide"),
+            ("fast_track_lownoise", "fast_track"),
+        ] {
+            let loud = fast.get(original).unwrap();
+            let mut quiet = lownoise.get(stage).unwrap().clone();
+            assert_eq!((quiet.policy.log_std_init, quiet.ppo.ent_coef), (-1.2, 0.0));
+            assert_ne!((loud.policy.log_std_init, loud.ppo.ent_coef), (-1.2, 0.0));
+            quiet.policy.log_std_init = loud.policy.log_std_init;
+            quiet.ppo.ent_coef = loud.ppo.ent_coef;
+            quiet.name.clone_from(&loud.name);
+            quiet.iterations = loud.iterations;
+            quiet.ppo.total_iterations = loud.ppo.total_iterations;
+            quiet.checkpoint_interval = loud.checkpoint_interval;
+            assert_eq!(&quiet, loud, "{stage}");
+        }
         assert_eq!((lownoise.race_laps, lownoise.race_checkpoints), (20, true));
         let discrete =
             Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/fast_discrete.toml"))
