@@ -3,11 +3,12 @@
 The paper's object-avoidance and head-to-bot rewards (Table 2) pay for the centre line and
 take off 2·exp(-d/0.5) (3·exp(-d/0.4) for bots) near the nearest object; close to it that
 penalty pulls every step down to the 1e-3 floor, on whichever side of it the car is, so only
-the crash itself says which way to go. This one says it every step: the road earns 1, being
-in the other lane than the next object (a box or a bot: `objects_location` holds both) earns
-4 more, and being in its lane earns less the closer the object is. A
-third term, the lap's average progress per step so far, pays for getting round rather than
-weaving. Off the track or after a crash a step earns 1e-3, as the console's examples do.
+the crash itself says which way to go. This one says it every step: the road earns 1, and
+4 more unless the car is in the next object's lane (a box or a bot: `objects_location` holds
+both) and within 0.8 m of it, when it earns less the closer it is. A third term, the lap's
+average progress per step so far, pays for getting round rather than weaving. Off the track
+or after a crash a step earns 1e-3, as the console's examples do. (It stands alone, as the
+console runs one file, so it repeats the lane test of examples/drfc/object_avoidance.)
 """
 
 import math

@@ -766,8 +766,9 @@ ppo.learning_rate = 1e-3
         assert_eq!(e.car.model, racer_sim::car::CarModel::Dynamic);
         assert_eq!(e.action_space.type_name(), "continuous");
         assert_eq!((fast.race_laps, fast.race_checkpoints), (20, true));
-        // fast_wide_lownoise.toml is fast.toml's fast_wide with less exploration noise and
-        // nothing else changed but the stage's length and how often it is checkpointed.
+        // fast_wide_lownoise.toml's stages are fast.toml's fast_wide and fast_track with less
+        // exploration noise and nothing else changed but the stage's length and how often it
+        // is checkpointed.
         let lownoise =
             Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/fast_wide_lownoise.toml"))
                 .unwrap();
