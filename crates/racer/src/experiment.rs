@@ -887,14 +887,15 @@ ppo.learning_rate = 1e-3
         let _ = std::fs::remove_dir_all(dir);
     }
 
-    #[test]
-    fn ablation_part2_scale_toml_changes_one_thing_per_stage_against_its_control() {
+    /// A shipped manifest whose `init_from = "{trained}"` (a run it needs first) is replaced by
+    /// a stand-in checkpoint: any checkpoint will do for reading the manifest. Its Python
+    /// reward files are checked as it is read.
+    fn manifest_from_a_stand_in(name: &str, trained: &str) -> Manifest {
         use racer_rl::{Trainer, TrainerConfig};
         use racer_sim::vector::VectorEnv;
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
-        let dir = std::env::temp_dir().join(format!("racer-part2-scale-{}", std::process::id()));
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs").join(name);
+        let dir = std::env::temp_dir().join(format!("racer-stand-in-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        // Any checkpoint stands in for the trained gen_dr the manifest starts from.
         let cartpole = racer_rl::envs::CartPole::new(1);
         let t = Trainer::new(
             TrainerConfig::default(),
@@ -903,14 +904,19 @@ ppo.learning_rate = 1e-3
         )
         .unwrap();
         let ckpt = t.save_checkpoint(&dir, "iter_000000", None).unwrap();
-        let text = std::fs::read_to_string(root.join("ablation_part2_scale.toml")).unwrap();
-        let key = "init_from = \"runs/generalization/gen_dr\"";
-        assert!(text.contains(key));
-        let text = text.replace(key, &format!("init_from = {:?}", ckpt.display().to_string()));
-        // Its Python reward is checked when the manifest is read.
+        let text = std::fs::read_to_string(&file).unwrap();
+        let key = format!("init_from = {trained:?}");
+        assert!(text.contains(&key), "{name} has no {key}");
+        let text = text.replace(&key, &format!("init_from = {:?}", ckpt.display().to_string()));
         racer_python::install();
-        let file = root.join("ablation_part2_scale.toml").display().to_string();
-        let m = Manifest::from_str(&text, &file).unwrap();
+        let m = Manifest::from_str(&text, &file.display().to_string()).unwrap();
+        let _ = std::fs::remove_dir_all(dir);
+        m
+    }
+
+    #[test]
+    fn ablation_part2_scale_toml_changes_one_thing_per_stage_against_its_control() {
+        let m = manifest_from_a_stand_in("ablation_part2_scale.toml", "runs/generalization/gen_dr");
         let get = |n: &str| m.get(n).unwrap_or_else(|| panic!("no stage {n}")).clone();
         // Each stage, with its one change undone, is its control.
         let undo = |mut e: Experiment, control: &Experiment| {
@@ -952,7 +958,80 @@ ppo.learning_rate = 1e-3
         more.init_from.clone_from(&short.init_from);
         more.name.clone_from(&short.name);
         assert_eq!(more, short);
-        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn recommended_toml_is_the_paper_pipeline_with_only_its_documented_changes() {
+        // README's paper-vs-recommended table credits every difference to one of these
+        // changes; a further, unlisted difference fails here.
+        racer_python::install();
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let paper = Manifest::from_file(&root.join("paper.toml")).unwrap();
+        let rec = Manifest::from_file(&root.join("recommended.toml")).unwrap();
+        assert_eq!(rec.final_eval_episodes, paper.final_eval_episodes);
+        let names = [
+            ("tt_wide", "tt_wide"),
+            ("tt_track", "tt_track"),
+            ("tt_vegas", "tt_vegas"),
+            ("oa", "oa_part2"),
+            ("h2b", "h2b_part2"),
+        ];
+        assert_eq!(rec.experiments.len(), names.len());
+        let rec_name = |paper_name: &str| names.iter().find(|(_, p)| *p == paper_name).map(|(r, _)| r.to_string());
+        let mut total = 0;
+        for (r, p) in names {
+            let mut e = rec.get(r).unwrap_or_else(|| panic!("no stage {r}")).clone();
+            let original = paper.get(p).unwrap();
+            assert!(
+                e.ppo.normalize_reward && !e.ppo.clip_value_loss && e.ppo.epochs == 2,
+                "{r}"
+            );
+            assert!(e.iterations < original.iterations, "{r}");
+            total += e.iterations;
+            let part2 = e.race_type != Some(RaceType::TimeTrial);
+            assert_eq!(e.env.reward_function.ends_with("avoid_by_lane.py"), part2, "{r}");
+            if part2 {
+                assert_eq!(e.ppo.learning_rate, 2.0 * original.ppo.learning_rate, "{r}");
+                e.ppo.learning_rate = original.ppo.learning_rate;
+                e.env.reward_function.clone_from(&original.env.reward_function);
+            }
+            e.ppo.normalize_reward = original.ppo.normalize_reward;
+            e.ppo.clip_value_loss = original.ppo.clip_value_loss;
+            e.ppo.epochs = original.ppo.epochs;
+            e.iterations = original.iterations;
+            e.ppo.total_iterations = original.ppo.total_iterations;
+            e.name.clone_from(&original.name);
+            assert_eq!(e.init_from, original.init_from.as_deref().and_then(rec_name), "{r}");
+            e.init_from.clone_from(&original.init_from);
+            assert_eq!(&e, original, "{r} against paper.toml's {p}");
+        }
+        // About 3.3 times fewer iterations than the paper's 700, each about half the update.
+        assert_eq!(total, 210);
+    }
+
+    #[test]
+    fn recommended_seeds_toml_repeats_part_two_with_only_the_seed_changed() {
+        let seeds = manifest_from_a_stand_in("recommended_seeds.toml", "runs/recommended/tt_vegas");
+        let rec =
+            Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/recommended.toml")).unwrap();
+        let mut seen = Vec::new();
+        for mut e in seeds.experiments.clone() {
+            let stage = if e.race_type == Some(RaceType::ObjectAvoidance) {
+                "oa"
+            } else {
+                "h2b"
+            };
+            let original = rec.get(stage).unwrap();
+            assert_eq!(e.name, format!("{stage}_seed{}", e.seed));
+            seen.push((stage, e.seed));
+            e.seed = original.seed;
+            e.name.clone_from(&original.name);
+            e.init_from.clone_from(&original.init_from);
+            assert_eq!(&e, original, "{stage}");
+        }
+        seen.sort();
+        assert_eq!(seen, [("h2b", 1), ("h2b", 2), ("oa", 1), ("oa", 2)]);
+        assert_eq!(rec.get("oa").unwrap().seed, 0);
     }
 
     #[test]
