@@ -761,7 +761,7 @@ ppo.learning_rate = 1e-3
                 assert_eq!(&back, e, "{name}");
             }
         }
-        let fast = Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/fast.toml")).unwrap();
+        let fast = shipped_manifest("fast.toml");
         let e = &fast.experiments[0].env;
         assert_eq!(e.car.model, racer_sim::car::CarModel::Dynamic);
         assert_eq!(e.action_space.type_name(), "continuous");
@@ -769,9 +769,7 @@ ppo.learning_rate = 1e-3
         // fast_wide_lownoise.toml's stages are fast.toml's fast_wide and fast_track with less
         // exploration noise and nothing else changed but the stage's length and how often it
         // is checkpointed.
-        let lownoise =
-            Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/fast_wide_lownoise.toml"))
-                .unwrap();
+        let lownoise = shipped_manifest("fast_wide_lownoise.toml");
         for (stage, original) in [
             ("fast_wide_lownoise", "fast_wide"),
             ("fast_track_lownoise", "fast_track"),
@@ -789,9 +787,7 @@ ppo.learning_rate = 1e-3
             assert_eq!(&quiet, loud, "{stage}");
         }
         assert_eq!((lownoise.race_laps, lownoise.race_checkpoints), (20, true));
-        let discrete =
-            Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/fast_discrete.toml"))
-                .unwrap();
+        let discrete = shipped_manifest("fast_discrete.toml");
         let e = &discrete.experiments[0].env;
         let racer_sim::action::ActionSpace::Discrete(actions) = &e.action_space else {
             panic!("fast_discrete.toml: expected a discrete action space");
@@ -887,6 +883,12 @@ ppo.learning_rate = 1e-3
         let _ = std::fs::remove_dir_all(dir);
     }
 
+    /// A manifest the project ships in `configs/`.
+    fn shipped_manifest(name: &str) -> Manifest {
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs").join(name);
+        Manifest::from_file(&file).unwrap_or_else(|e| panic!("{name}: {e:#}"))
+    }
+
     /// A shipped manifest whose `init_from = "{trained}"` (a run it needs first) is replaced by
     /// a stand-in checkpoint: any checkpoint will do for reading the manifest. Its Python
     /// reward files are checked as it is read.
@@ -965,9 +967,8 @@ ppo.learning_rate = 1e-3
         // README's paper-vs-recommended table credits every difference to one of these
         // changes; a further, unlisted difference fails here.
         racer_python::install();
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
-        let paper = Manifest::from_file(&root.join("paper.toml")).unwrap();
-        let rec = Manifest::from_file(&root.join("recommended.toml")).unwrap();
+        let paper = shipped_manifest("paper.toml");
+        let rec = shipped_manifest("recommended.toml");
         assert_eq!(rec.final_eval_episodes, paper.final_eval_episodes);
         let names = [
             ("tt_wide", "tt_wide"),
@@ -1012,8 +1013,7 @@ ppo.learning_rate = 1e-3
     #[test]
     fn recommended_seeds_toml_repeats_part_two_with_only_the_seed_changed() {
         let seeds = manifest_from_a_stand_in("recommended_seeds.toml", "runs/recommended/tt_vegas");
-        let rec =
-            Manifest::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/recommended.toml")).unwrap();
+        let rec = shipped_manifest("recommended.toml");
         let mut seen = Vec::new();
         for mut e in seeds.experiments.clone() {
             let stage = if e.race_type == Some(RaceType::ObjectAvoidance) {
