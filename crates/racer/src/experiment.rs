@@ -12,6 +12,7 @@
 //! eval_interval = 10      # evaluate every N iterations (at least 1)
 //! eval_episodes = 10      # episodes per training-time evaluation (0: no evaluation)
 //! checkpoint_interval = 10
+//! final_checkpoint = "last" # last | best (highest training-time evaluation progress)
 //! # init_from = "runs/x/checkpoints/iter_000200.json"  # or, in a manifest, an experiment name
 //! race_type = "time_trial" # time_trial | object_avoidance | head_to_bot (shorthand)
 //! [env]                   # racer_sim::config::EnvConfig (GT key names; upper-case aliases)
@@ -84,6 +85,10 @@ pub struct Experiment {
     /// JSON, a stage directory (its `DONE` checkpoint), or in a manifest an experiment name.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub init_from: Option<String>,
+    /// Which checkpoint is the stage's result, named in its `DONE`: the final evaluation,
+    /// the league races and warm starts from the stage use it.
+    #[serde(default)]
+    pub final_checkpoint: FinalCheckpoint,
     /// Shorthand for the obstacle/bot counts and reward of a race type.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub race_type: Option<RaceType>,
@@ -93,6 +98,21 @@ pub struct Experiment {
     pub ppo: PpoConfig,
     #[serde(default)]
     pub policy: PolicyConfig,
+}
+
+/// Which of a stage's checkpoints it hands on (`final_checkpoint`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FinalCheckpoint {
+    /// The checkpoint at the last iteration.
+    #[default]
+    Last,
+    /// The checkpoint whose training-time evaluation had the highest mean progress, ties to
+    /// the later one: DRfC's best model (`DR_TRAIN_BEST_MODEL_METRIC=progress`) and SB3's
+    /// `EvalCallback` best model. The training-time evaluation drives other episodes
+    /// (`seed` + 1 000 000) than the final evaluation (`final_eval_seed`), so choosing by it
+    /// does not choose by the final evaluation's own episodes.
+    Best,
 }
 
 /// A list of stages with shared defaults.
@@ -323,6 +343,24 @@ impl Experiment {
                  them off, set eval_episodes = 0)"
                     .into(),
             ));
+        }
+        if self.final_checkpoint == FinalCheckpoint::Best {
+            if self.eval_episodes == 0 {
+                return Err(err(
+                    "final_checkpoint",
+                    "= \"best\" needs training-time evaluations to choose by: expected eval_episodes ≥ 1".into(),
+                ));
+            }
+            if !self.checkpoint_interval.is_multiple_of(self.eval_interval) {
+                return Err(err(
+                    "final_checkpoint",
+                    format!(
+                        "= \"best\" chooses among checkpoints that have an evaluation: expected \
+                         checkpoint_interval ({}) to be a multiple of eval_interval ({})",
+                        self.checkpoint_interval, self.eval_interval
+                    ),
+                ));
+            }
         }
         self.ppo.validate(self.num_envs).map_err(|e| match e {
             racer_rl::RlError::InvalidField { field, value, expected } => {
@@ -987,6 +1025,8 @@ ppo.learning_rate = 1e-3
                 e.ppo.normalize_reward && !e.ppo.clip_value_loss && e.ppo.epochs == 2,
                 "{r}"
             );
+            assert_eq!(e.final_checkpoint, FinalCheckpoint::Best, "{r}");
+            e.final_checkpoint = original.final_checkpoint;
             assert!(e.iterations < original.iterations, "{r}");
             total += e.iterations;
             let part2 = e.race_type != Some(RaceType::TimeTrial);
@@ -1207,5 +1247,23 @@ ppo.learning_rate = 1e-3
             &with("[[experiment]]\nname = \"a b\"\n"),
             &["bad.toml", "`name`", "letters, digits"],
         );
+        expect_err(
+            &one("final_checkpoint = \"best\"\neval_episodes = 0"),
+            &["bad.toml", "`final_checkpoint`", "eval_episodes ≥ 1"],
+        );
+        expect_err(
+            &one("final_checkpoint = \"best\"\neval_interval = 4\ncheckpoint_interval = 10"),
+            &[
+                "bad.toml",
+                "`final_checkpoint`",
+                "checkpoint_interval (10)",
+                "eval_interval (4)",
+            ],
+        );
+        expect_err(
+            &one("final_checkpoint = \"first\""),
+            &["bad.toml", "final_checkpoint", "first", "last", "best"],
+        );
+        assert!(manifest(&one("final_checkpoint = \"best\"\neval_interval = 5")).is_ok());
     }
 }

@@ -351,3 +351,63 @@ fn pipeline_end_to_end_with_warm_start_and_exact_resume() {
     let _ = std::fs::remove_dir_all(a.parent().unwrap());
     let _ = std::fs::remove_dir_all(b.parent().unwrap());
 }
+
+/// `(time/iterations, eval/progress_mean)` of the rows of `csv` that have an evaluation.
+fn eval_progress(csv: &Path) -> Vec<(u64, f64)> {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|c| *c == n).unwrap();
+    let (it, prog) = (col("time/iterations"), col("eval/progress_mean"));
+    lines
+        .filter_map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            Some((cells[it].parse::<f64>().ok()? as u64, cells[prog].parse::<f64>().ok()?))
+        })
+        .collect()
+}
+
+#[test]
+fn final_checkpoint_best_hands_on_the_best_evaluated_checkpoint() {
+    let root = std::env::temp_dir().join(format!("racer-pipeline-test-{}-best", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let out = root.join("run");
+    let m = root.join("manifest.toml");
+    let text = manifest(&out)
+        .replace(
+            "eval_episodes = 0",
+            "eval_episodes = 2\neval_interval = 2\nfinal_checkpoint = \"best\"",
+        )
+        .replace("iterations = 6", "iterations = 8\nseed = 3");
+    std::fs::write(&m, text).unwrap();
+    let o = racer().arg("pipeline").arg(&m).arg("--no-eval").output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+
+    // The best row, ties to the later one, among the checkpointed iterations 2, 4, 6, 8.
+    let evals = eval_progress(&out.join("first/progress.csv"));
+    assert_eq!(evals.iter().map(|e| e.0).collect::<Vec<_>>(), [2, 4, 6, 8]);
+    let best = evals
+        .iter()
+        .copied()
+        .reduce(|a, b| if b.1 >= a.1 { b } else { a })
+        .unwrap();
+    let done = std::fs::read_to_string(out.join("first/DONE")).unwrap();
+    assert!(
+        done.trim().ends_with(&format!("iter_{:06}.json", best.0)),
+        "{done} {evals:?}"
+    );
+    assert!(
+        stdout.contains(&format!("first: best checkpoint: iteration {}", best.0)),
+        "{stdout}"
+    );
+    // This seed's best is not the last checkpoint, so the test tells "best" from "last".
+    assert_ne!(best.0, 8, "{evals:?}");
+    // The next stage warm-starts from it.
+    assert_eq!(
+        std::fs::read(out.join("second/checkpoints/iter_000000.safetensors")).unwrap(),
+        std::fs::read(out.join(format!("first/checkpoints/iter_{:06}.safetensors", best.0))).unwrap()
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}
