@@ -7,6 +7,7 @@ mod evaluation;
 mod experiment;
 mod export;
 mod pictures;
+mod progress;
 mod results;
 mod run_lock;
 mod stats;

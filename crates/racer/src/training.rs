@@ -23,6 +23,7 @@
 
 use crate::evaluation::write_atomic;
 use crate::experiment::{Experiment, FinalCheckpoint};
+use crate::progress::Progress;
 use crate::run_lock::RunLock;
 use anyhow::{bail, Context};
 use racer_rl::run::{run, EnvFactory, RunOptions};
@@ -339,17 +340,19 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
     let chosen = match exp.final_checkpoint {
         FinalCheckpoint::Last => final_ck,
         FinalCheckpoint::Best => {
-            let evals = eval_progress_by_iteration(&dir.join("progress.csv"))?;
+            let progress = Progress::read(&dir.join("progress.csv"))?;
             let checkpoints = racer_rl::checkpoint::all_in(&ckdir)?;
-            let (iteration, progress, ck) = best_checkpoint(&evals, &checkpoints).with_context(|| {
+            let (iteration, eval_progress, ck) = best_checkpoint(&progress, &checkpoints).with_context(|| {
                 format!(
-                    "{}: final_checkpoint = \"best\", but no checkpoint in {} has a training-time evaluation",
+                    "{}: final_checkpoint = \"best\", but no checkpoint in {} has a training-time evaluation \
+                     ({EVAL_PROGRESS} in {})",
                     exp.name,
-                    ckdir.display()
+                    ckdir.display(),
+                    progress.path.display()
                 )
             })?;
             println!(
-                "{}: best checkpoint: iteration {iteration} (evaluation progress {progress:.1} %)",
+                "{}: best checkpoint: iteration {iteration} (evaluation progress {eval_progress:.1} %)",
                 exp.name
             );
             ck
@@ -361,39 +364,16 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
     Ok(abs)
 }
 
-/// `(time/iterations, eval/progress_mean)` of every row of a stage's `progress.csv` that
-/// has a training-time evaluation.
-fn eval_progress_by_iteration(csv: &Path) -> anyhow::Result<Vec<(u64, f64)>> {
-    let text = std::fs::read_to_string(csv).with_context(|| format!("reading {}", csv.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let column = |name: &str| {
-        header
-            .iter()
-            .position(|c| *c == name)
-            .with_context(|| format!("{}: no column {name}", csv.display()))
-    };
-    let (it_col, prog_col) = (column("time/iterations")?, column("eval/progress_mean")?);
-    Ok(lines
-        .filter_map(|l| {
-            let cells: Vec<&str> = l.split(',').collect();
-            let it = cells.get(it_col)?.parse::<f64>().ok()?;
-            let progress = cells.get(prog_col)?.parse::<f64>().ok()?;
-            Some((it as u64, progress))
-        })
-        .collect())
-}
+/// The training-time evaluation's mean progress column of `progress.csv`.
+const EVAL_PROGRESS: &str = "eval/progress_mean";
 
 /// The checkpoint whose iteration's training-time evaluation had the highest mean
 /// progress, ties to the later one, as `(iteration, progress, path)`; checkpoints without an
 /// evaluation at their iteration (the warm start's `iter_000000`) are not candidates.
-fn best_checkpoint(evals: &[(u64, f64)], checkpoints: &[(u64, PathBuf)]) -> Option<(u64, f64, PathBuf)> {
+fn best_checkpoint(progress: &Progress, checkpoints: &[(u64, PathBuf)]) -> Option<(u64, f64, PathBuf)> {
     checkpoints
         .iter()
-        .filter_map(|(it, ck)| {
-            let (_, progress) = evals.iter().rev().find(|(e, p)| e == it && p.is_finite())?;
-            Some((*it, *progress, ck.clone()))
-        })
+        .filter_map(|(it, ck)| Some((*it, progress.at_iteration(EVAL_PROGRESS, *it)?, ck.clone())))
         .max_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
 }
 
@@ -408,35 +388,38 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn best_checkpoint_is_the_highest_evaluated_one_with_ties_to_the_later() {
-        let evals = [(10, 80.0), (20, 100.0), (30, 71.8), (40, 100.0), (50, 77.8)];
-        let (it, progress, ck) = best_checkpoint(&evals, &checkpoints(&[0, 10, 20, 30, 40, 50])).unwrap();
-        assert_eq!((it, progress), (40, 100.0));
-        assert_eq!(ck, PathBuf::from("iter_000040.json"));
-        // A higher evaluation at an iteration without a checkpoint is not a candidate, nor
-        // is a checkpoint without an evaluation (the warm start's iteration 0).
-        let evals = [(5, 100.0), (10, 60.0), (20, 90.0)];
-        let (it, ..) = best_checkpoint(&evals, &checkpoints(&[0, 10, 20, 25])).unwrap();
-        assert_eq!(it, 20);
-        assert!(best_checkpoint(&evals, &checkpoints(&[0, 25])).is_none());
+    /// A `progress.csv` with `eval/progress_mean` at the given iterations and empty cells at
+    /// the others, as the metrics logger writes it.
+    fn progress(rows: &[(u64, Option<f64>)]) -> Progress {
+        let mut text = String::from("time/iterations,rollout/ep_rew_mean,eval/progress_mean\n");
+        for (it, p) in rows {
+            text.push_str(&format!("{it},1.5,{}\n", p.map(|p| p.to_string()).unwrap_or_default()));
+        }
+        Progress::parse(&text, Path::new("s/progress.csv")).unwrap()
     }
 
     #[test]
-    fn evaluation_progress_is_read_from_the_rows_that_have_one() {
-        let dir = std::env::temp_dir().join(format!("racer-best-ck-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let csv = dir.join("progress.csv");
-        std::fs::write(
-            &csv,
-            "time/iterations,rollout/ep_rew_mean,eval/progress_mean,time/wall_seconds\n\
-             1,3.5,,1.0\n2,4.0,55.5,2.0\n3,4.5,,3.0\n4,5.0,100,4.0\n",
-        )
-        .unwrap();
-        assert_eq!(eval_progress_by_iteration(&csv).unwrap(), vec![(2, 55.5), (4, 100.0)]);
-        std::fs::write(&csv, "time/iterations,rollout/ep_rew_mean\n1,3.5\n").unwrap();
-        let e = format!("{:#}", eval_progress_by_iteration(&csv).unwrap_err());
-        assert!(e.contains("eval/progress_mean") && e.contains("progress.csv"), "{e}");
-        let _ = std::fs::remove_dir_all(&dir);
+    fn best_checkpoint_is_the_highest_evaluated_one_with_ties_to_the_later() {
+        let evals = progress(&[
+            (5, None),
+            (10, Some(80.0)),
+            (20, Some(100.0)),
+            (30, Some(71.8)),
+            (40, Some(100.0)),
+            (45, None),
+            (50, Some(77.8)),
+        ]);
+        let (it, p, ck) = best_checkpoint(&evals, &checkpoints(&[0, 10, 20, 30, 40, 50])).unwrap();
+        assert_eq!((it, p), (40, 100.0));
+        assert_eq!(ck, PathBuf::from("iter_000040.json"));
+        // A higher evaluation at an iteration without a checkpoint is not a candidate, nor
+        // is a checkpoint without an evaluation (the warm start's iteration 0, iteration 25).
+        let evals = progress(&[(5, Some(100.0)), (10, Some(60.0)), (20, Some(90.0)), (25, None)]);
+        let (it, ..) = best_checkpoint(&evals, &checkpoints(&[0, 10, 20, 25])).unwrap();
+        assert_eq!(it, 20);
+        assert!(best_checkpoint(&evals, &checkpoints(&[0, 25])).is_none());
+        // A log without the evaluation column has no candidate at all.
+        let no_eval = Progress::parse("time/iterations,rollout/ep_rew_mean\n10,1.5\n", Path::new("p.csv")).unwrap();
+        assert!(best_checkpoint(&no_eval, &checkpoints(&[10])).is_none());
     }
 }

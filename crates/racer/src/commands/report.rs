@@ -8,15 +8,14 @@
 //! named in the report. Malformed files are errors naming the file and line.
 
 mod figures;
-mod progress;
 mod table;
 
 use crate::commands::race::CheckpointRace;
+use crate::progress::{Progress, STEPS};
 use crate::results::EvalResults;
 use anyhow::Context;
 use figures::{BoxCell, BoxPanel, Figure, Line, LinePanel, Panel, Rule, YRange, SMOOTH_WINDOW};
 use plotters::prelude::{RGBColor, SeriesLabelPosition};
-use progress::{Progress, STEPS};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 

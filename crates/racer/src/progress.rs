@@ -1,5 +1,6 @@
 //! Reading `progress.csv` (one row per PPO iteration, SB3 column names, empty cells where an
-//! iteration did not log a column).
+//! iteration did not log a column): for the report's curves and a stage's best-checkpoint
+//! choice.
 
 use anyhow::{bail, Context};
 use std::path::{Path, PathBuf};
