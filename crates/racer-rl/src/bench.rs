@@ -21,9 +21,10 @@ pub struct LearnerBench {
     pub minibatch: usize,
     /// Forward multiply-accumulates ×2 per sample.
     pub forward_flops_per_sample: f64,
-    /// Achieved FLOP/s of the train step (forward + backward ≈ 3× forward).
+    /// Achieved FLOP/s of the train step ([`paper_train_flops_per_sample`] per row).
     pub train_flops_per_s: f64,
-    /// libtorch's own fp32 matmul FLOP/s (1024³) on this machine, for comparison.
+    /// libtorch's own fp32 matmul FLOP/s (2048³) on this machine: about the best rate its
+    /// kernels reach here, so FLOPs divided by it is a floor on the time.
     pub matmul_flops_per_s: f64,
 }
 
@@ -53,6 +54,25 @@ pub fn paper_forward_flops(h: i64, w: i64, n_actions: i64) -> f64 {
     let lidar = l1 * 16 * 5 + l2 * 32 * 16 * 3 + 32 * l2 * 32;
     let heads = 2 * 128 * 128 + 128 * n_actions + 128;
     2.0 * (2 * eye + fuse + proj + lidar + heads) as f64
+}
+
+/// FLOPs of one training sample of the default network: the forward, then the backward's
+/// weight gradients (as many FLOPs as the forward) and input gradients (as many again), less
+/// the input gradients of each branch's first layer, which nothing needs (the observation
+/// has no gradient).
+pub fn paper_train_flops_per_sample(h: i64, w: i64, n_actions: i64) -> f64 {
+    let (h1, w1) = (conv_out(h, 8, 4), conv_out(w, 8, 4));
+    let eye_conv1 = h1 * w1 * 16 * 64;
+    let lidar_conv1 = conv_out(64, 5, 2) * 16 * 5;
+    3.0 * paper_forward_flops(h, w, n_actions) - 2.0 * (2 * eye_conv1 + lidar_conv1) as f64
+}
+
+/// FLOPs of one PPO iteration with the default network: `n_steps` forwards to act, then
+/// `epochs` passes of training over the `n_steps` samples (the minibatch size does not
+/// change the count).
+pub fn ppo_iteration_flops(h: i64, w: i64, n_actions: i64, n_steps: usize, epochs: usize) -> f64 {
+    n_steps as f64 * paper_forward_flops(h, w, n_actions)
+        + (epochs * n_steps) as f64 * paper_train_flops_per_sample(h, w, n_actions)
 }
 
 fn time_ms(reps: usize, mut f: impl FnMut()) -> f64 {
@@ -124,7 +144,7 @@ pub fn bench_learner(
         opt.step();
         sync();
     });
-    let a = Tensor::randn([1024, 1024], (Kind::Float, device));
+    let a = Tensor::randn([2048, 2048], (Kind::Float, device));
     let mm = time_ms(reps.max(3), || {
         let _ = a.matmul(&a).sum(Kind::Float).double_value(&[]);
     });
@@ -136,8 +156,8 @@ pub fn bench_learner(
         train_step_ms: train,
         minibatch,
         forward_flops_per_sample: flops,
-        train_flops_per_s: 3.0 * flops * minibatch as f64 / (train / 1000.0),
-        matmul_flops_per_s: 2.0 * 1024f64.powi(3) / (mm / 1000.0),
+        train_flops_per_s: paper_train_flops_per_sample(h as i64, w as i64, 5) * minibatch as f64 / (train / 1000.0),
+        matmul_flops_per_s: 2.0 * 2048f64.powi(3) / (mm / 1000.0),
     })
 }
 
@@ -150,5 +170,18 @@ mod tests {
         // The issue: ≈ 27.6 MFLOP forward per sample at 2 × 120 × 160.
         let f = paper_forward_flops(120, 160, 5);
         assert!((f / 1e6 - 27.6).abs() < 0.5, "{}", f / 1e6);
+    }
+
+    #[test]
+    fn training_flops_skip_only_the_first_layers_input_gradients() {
+        let f = paper_forward_flops(120, 160, 5);
+        // By hand: each eye's first conv is 29 × 39 outputs × 16 channels × 8 × 8 taps, the
+        // LiDAR's 30 × 16 × 5; 2 FLOPs per multiply-accumulate.
+        let first_layers = 2.0 * (2 * 29 * 39 * 16 * 64 + 30 * 16 * 5) as f64;
+        let t = paper_train_flops_per_sample(120, 160, 5);
+        assert!((t - (3.0 * f - first_layers)).abs() < 1.0, "{t}");
+        // One iteration by hand: 2048 × 27.58 MFLOP to act, 4 × 2048 × 78.11 to train.
+        let it = ppo_iteration_flops(120, 160, 5, 2048, 4);
+        assert!((it / 1e9 - 696.4).abs() < 1.0, "{}", it / 1e9);
     }
 }

@@ -2,7 +2,7 @@
 //! paper's network, one whole PPO iteration on the simulator — and achieved FLOP/s.
 
 use anyhow::Context;
-use racer_rl::bench::{bench_learner, paper_forward_flops};
+use racer_rl::bench::{bench_learner, paper_forward_flops, ppo_iteration_flops};
 use racer_rl::policy::{ConvLayout, Precision};
 use racer_rl::{DeviceChoice, PpoConfig, Trainer, TrainerConfig};
 use racer_sim::config::EnvConfig;
@@ -81,12 +81,23 @@ pub fn run(args: BenchLearnArgs) -> anyhow::Result<()> {
         b.train_step_ms
     );
     println!(
-        "| achieved in the minibatch step (≈ 3× forward FLOPs) | {:.1} GFLOP/s |",
+        "| achieved in the minibatch step (forward + backward FLOPs) | {:.1} GFLOP/s |",
         b.train_flops_per_s / 1e9
     );
     println!(
-        "| libtorch 1024² fp32 matmul | {:.1} GFLOP/s |",
+        "| libtorch 2048² fp32 matmul | {:.1} GFLOP/s |",
         b.matmul_flops_per_s / 1e9
+    );
+    // The floor: an iteration's FLOPs at the best rate libtorch's kernels reach here. No
+    // implementation on these kernels, simulator free, gets below it.
+    let it_flops = ppo_iteration_flops(120, 160, 5, 2048, 4);
+    println!(
+        "| one PPO iteration's FLOPs (2048 acting forwards + 4 epochs of training) | {:.0} GFLOP |",
+        it_flops / 1e9
+    );
+    println!(
+        "| that at the matmul rate: a floor on the iteration | {:.2} s |",
+        it_flops / b.matmul_flops_per_s
     );
     if args.iterations == 0 {
         return Ok(());
