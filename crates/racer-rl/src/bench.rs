@@ -40,18 +40,27 @@ fn conv_out(n: i64, k: i64, s: i64) -> i64 {
     (n - k) / s + 1
 }
 
+/// Multiply-accumulates of one eye's first conv (1 → 16 channels, 8 × 8 / 4) on `h × w`.
+fn eye_conv1_macs(h: i64, w: i64) -> i64 {
+    conv_out(h, 8, 4) * conv_out(w, 8, 4) * 16 * 64
+}
+
+/// Multiply-accumulates of the LiDAR's first Conv1d (1 → 16 channels, 5 / 2) on 64 beams.
+fn lidar_conv1_macs() -> i64 {
+    conv_out(64, 5, 2) * 16 * 5
+}
+
 /// Forward FLOPs (2 × MACs) of the default network for stereo `h × w` + 64-beam LiDAR and
 /// `n_actions` discrete actions.
 pub fn paper_forward_flops(h: i64, w: i64, n_actions: i64) -> f64 {
     let (h1, w1) = (conv_out(h, 8, 4), conv_out(w, 8, 4));
     let (h2, w2) = (conv_out(h1, 4, 2), conv_out(w1, 4, 2));
     let (h3, w3) = (conv_out(h2, 3, 1), conv_out(w2, 3, 1));
-    let eye = h1 * w1 * 16 * 64 + h2 * w2 * 32 * 16 * 16;
+    let eye = eye_conv1_macs(h, w) + h2 * w2 * 32 * 16 * 16;
     let fuse = h3 * w3 * 64 * 64 * 9;
     let proj = 64 * h3 * w3 * 96;
-    let l1 = conv_out(64, 5, 2);
-    let l2 = conv_out(l1, 3, 2);
-    let lidar = l1 * 16 * 5 + l2 * 32 * 16 * 3 + 32 * l2 * 32;
+    let l2 = conv_out(conv_out(64, 5, 2), 3, 2);
+    let lidar = lidar_conv1_macs() + l2 * 32 * 16 * 3 + 32 * l2 * 32;
     let heads = 2 * 128 * 128 + 128 * n_actions + 128;
     2.0 * (2 * eye + fuse + proj + lidar + heads) as f64
 }
@@ -61,10 +70,8 @@ pub fn paper_forward_flops(h: i64, w: i64, n_actions: i64) -> f64 {
 /// the input gradients of each branch's first layer, which nothing needs (the observation
 /// has no gradient).
 pub fn paper_train_flops_per_sample(h: i64, w: i64, n_actions: i64) -> f64 {
-    let (h1, w1) = (conv_out(h, 8, 4), conv_out(w, 8, 4));
-    let eye_conv1 = h1 * w1 * 16 * 64;
-    let lidar_conv1 = conv_out(64, 5, 2) * 16 * 5;
-    3.0 * paper_forward_flops(h, w, n_actions) - 2.0 * (2 * eye_conv1 + lidar_conv1) as f64
+    let first_layers = 2 * eye_conv1_macs(h, w) + lidar_conv1_macs();
+    3.0 * paper_forward_flops(h, w, n_actions) - 2.0 * first_layers as f64
 }
 
 /// FLOPs of one PPO iteration with the default network: `n_steps` forwards to act, then

@@ -33,6 +33,11 @@ pub struct BenchLearnArgs {
     iterations: usize,
 }
 
+/// The paper's camera image (rows, columns) and discrete action count.
+const H: usize = 120;
+const W: usize = 160;
+const ACTIONS: i64 = 5;
+
 fn parse_precision(s: &str) -> Result<Precision, String> {
     match s {
         "auto" => Ok(Precision::Auto),
@@ -65,20 +70,22 @@ pub fn run(args: BenchLearnArgs) -> anyhow::Result<()> {
         conv_layout: args.conv_layout,
         ..racer_rl::PolicyConfig::default()
     };
-    let b = bench_learner(device, &policy, 120, 160, args.envs, 256, args.reps)?;
-    let flops = paper_forward_flops(120, 160, 5);
+    // The timed iterations below run PPO's defaults (Table 3): the floor counts the same.
+    let ppo = PpoConfig::default();
+    let b = bench_learner(device, &policy, H, W, args.envs, ppo.minibatch_size, args.reps)?;
+    let flops = paper_forward_flops(H as i64, W as i64, ACTIONS);
     println!();
     println!("| measurement | value |");
     println!("|---|---|");
     println!(
-        "| forward FLOPs per sample (2×120×160 + 64) | {:.2} MFLOP |",
+        "| forward FLOPs per sample (2×{H}×{W} + 64) | {:.2} MFLOP |",
         flops / 1e6
     );
     println!("| forward, batch 1 | {:.2} ms |", b.forward_batch1_ms);
     println!("| forward, batch {} | {:.2} ms |", b.batch_n, b.forward_batch_n_ms);
     println!(
-        "| PPO minibatch step (fwd + bwd + clip + Adam), 256 | {:.1} ms |",
-        b.train_step_ms
+        "| PPO minibatch step (fwd + bwd + clip + Adam), {} | {:.1} ms |",
+        b.minibatch, b.train_step_ms
     );
     println!(
         "| achieved in the minibatch step (forward + backward FLOPs) | {:.1} GFLOP/s |",
@@ -90,13 +97,15 @@ pub fn run(args: BenchLearnArgs) -> anyhow::Result<()> {
     );
     // The floor: an iteration's FLOPs at the best rate libtorch's kernels reach here. No
     // implementation on these kernels, simulator free, gets below it.
-    let it_flops = ppo_iteration_flops(120, 160, 5, 2048, 4);
+    let it_flops = ppo_iteration_flops(H as i64, W as i64, ACTIONS, ppo.rollout_steps, ppo.epochs);
     println!(
-        "| one PPO iteration's FLOPs (2048 acting forwards + 4 epochs of training) | {:.0} GFLOP |",
+        "| one PPO iteration's FLOPs ({} acting forwards + {} epochs of training) | {:.0} GFLOP |",
+        ppo.rollout_steps,
+        ppo.epochs,
         it_flops / 1e9
     );
     println!(
-        "| that at the matmul rate: a floor on the iteration | {:.2} s |",
+        "| that at the fp32 matmul rate: a floor on the iteration | {:.2} s |",
         it_flops / b.matmul_flops_per_s
     );
     if args.iterations == 0 {
@@ -107,7 +116,7 @@ pub fn run(args: BenchLearnArgs) -> anyhow::Result<()> {
     env.reset(1);
     let mut trainer = Trainer::new(
         TrainerConfig {
-            ppo: PpoConfig::default(),
+            ppo: ppo.clone(),
             policy,
             seed: 1,
             device: args.device,
@@ -121,9 +130,12 @@ pub fn run(args: BenchLearnArgs) -> anyhow::Result<()> {
         let scalars = stats.scalars();
         let get = |k: &str| scalars.iter().find(|(n, _)| n == k).map_or(f64::NAN, |(_, v)| *v);
         println!(
-            "| PPO iteration {} (2048 steps, {} envs, 4 epochs × 8 minibatches) | {:.2} s (rollout {:.2} s at {:.0} steps/s, update {:.2} s) |",
+            "| PPO iteration {} ({} steps, {} envs, {} epochs × {} minibatches) | {:.2} s (rollout {:.2} s at {:.0} steps/s, update {:.2} s) |",
             i + 1,
+            ppo.rollout_steps,
             args.envs,
+            ppo.epochs,
+            ppo.rollout_steps / ppo.minibatch_size,
             t.elapsed().as_secs_f64(),
             get("time/rollout_seconds"),
             get("time/fps"),
