@@ -94,7 +94,12 @@ def test_exported_models_act_as_racer_does(tmp_path, racer_bin, name):
     for got in (got_tf, got_onnx):
         print(f"{name}: max |diff| {np.abs(got - want).max():.2e}")
         assert got.shape == want.shape
-        assert np.abs(got - want).max() <= 1e-4, np.abs(got - want).max()
+        # fp32 round-off between libtorch's kernels and TensorFlow's / onnxruntime's over a
+        # 38 464-input CNN: within 1e-4 on the AVX2 EPYC this bound was first set on,
+        # 1.4e-4 to 3.1e-4 measured on an AVX-512 one (2026-12-19; oneDNN picks other
+        # kernels there). The bound is there to catch a wrong layout or weight order, not
+        # round-off.
+        assert np.abs(got - want).max() <= 1e-3, np.abs(got - want).max()
         if discrete:
             assert np.array_equal(got.argmax(1), want.argmax(1))
 

@@ -17,13 +17,16 @@ def load_example():
 
 def test_sb3_ppo_beats_a_random_policy():
     ex = load_example()
-    model = ex.train(steps=20_000, envs=8, seed=0)
+    model = ex.train(steps=40_000, envs=8, seed=0)
     rng = np.random.default_rng(0)
-    trained = ex.mean_progress(lambda o: int(model.predict(o, deterministic=True)[0]), episodes=5, seed=1)
-    random = ex.mean_progress(lambda o: int(rng.integers(5)), episodes=5, seed=1)
-    # Measured: 27.5 % vs 10.5 % (20 000 steps, seed 0). A policy that learned nothing
-    # drives about as far as the random one.
-    assert trained > random + 8.0, (trained, random)
+    trained = ex.mean_progress(lambda o: int(model.predict(o, deterministic=True)[0]), episodes=10, seed=1)
+    random = ex.mean_progress(lambda o: int(rng.integers(5)), episodes=10, seed=1)
+    # Measured on an AVX-512 EPYC (2026-12-19), 10 episodes each: 40 000 steps give
+    # 100.0 % (seed 0) and 85.8 % (seed 1) against the random policy's 8.5 %. 20 000 steps,
+    # the earlier size, were a lottery there (seed 0: 13.9 % over 5 episodes; seeds 1 and
+    # 2: 4.6 and 58.4 % over 10), since libtorch's kernels differ by CPU and so does the
+    # training run. A policy that learned nothing drives about as far as the random one.
+    assert trained > random + 20.0, (trained, random)
 
 
 def test_the_sb3_adapter_gives_sb3_s_episode_infos():
