@@ -24,12 +24,32 @@ from racer import _racer
 ConfigLike = Union[None, str, os.PathLike, dict]
 
 #: Obstacle and bot counts and the reward of each DeepRacer race type (as racer's
-#: `race_type` key: time trial 0/0, object avoidance 6 boxes, head-to-bot 3 bots).
-RACE_TYPES = {
-    "time_trial": {"number_of_obstacles": 0, "number_of_bot_cars": 0, "reward_function": "time_trial"},
-    "object_avoidance": {"number_of_obstacles": 6, "number_of_bot_cars": 0, "reward_function": "object_avoidance"},
-    "head_to_bot": {"number_of_obstacles": 0, "number_of_bot_cars": 3, "reward_function": "head_to_bot"},
-}
+#: `race_type` key: time trial 0/0, object avoidance 6 boxes, head-to-bot 3 bots), read from
+#: the simulator, which names them once.
+RACE_TYPES: dict = dict(json.loads(_racer.race_types_json()))
+
+RewardLike = Union[None, str, os.PathLike, Callable[[dict], float]]
+
+
+def _reward_argument(reward_function: RewardLike, cfg: dict) -> Optional[Callable[[dict], float]]:
+    """The `reward_function=` argument of an env: a callable is returned for the simulator to
+    call; a name or a path is the `[env]` key's own form (a built-in reward such as
+    `"time_trial"`, or a `.py` file, relative to the working directory) and goes into `cfg`;
+    anything else is refused now, not at the first step."""
+    if reward_function is None or callable(reward_function):
+        return reward_function
+    if isinstance(reward_function, (str, os.PathLike)):
+        value = os.fspath(reward_function)
+        if value.endswith(".py"):
+            if not os.path.isfile(value):
+                raise FileNotFoundError(f"reward_function {value!r}: no such file")
+            value = os.path.abspath(value)
+        cfg["reward_function"] = value
+        return None
+    raise TypeError(
+        "reward_function must be a callable reward_function(params) -> float, a built-in reward "
+        f"name or a path to a .py file, not {type(reward_function).__name__}"
+    )
 
 
 def env_config(
@@ -120,7 +140,8 @@ class RacerEnv(gym.Env):
     one. `info` holds `reward_params` (the AWS params dict) and `episode_status`.
 
     `reward_function`: a Python callable `reward_function(params) -> float` (the AWS
-    signature), used instead of the config's reward.
+    signature), used instead of the config's reward; or the `[env]` key's own form, a
+    built-in reward name or a path to a `.py` file defining `reward_function`.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
@@ -130,14 +151,15 @@ class RacerEnv(gym.Env):
         track: Optional[str] = None,
         config: ConfigLike = None,
         race_type: Optional[str] = None,
-        reward_function: Optional[Callable[[dict], float]] = None,
+        reward_function: RewardLike = None,
         render_mode: Optional[str] = None,
         **overrides: Any,
     ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r}: expected None or 'rgb_array'")
         self.config = env_config(track, config, race_type, **overrides)
-        self._sim = _racer.Sim(json.dumps(self.config), 1, 0, 1, reward_function, False)
+        reward = _reward_argument(reward_function, self.config)
+        self._sim = _racer.Sim(json.dumps(self.config), 1, 0, 1, reward, False)
         self.observation_space, self.action_space = _spaces(self._sim)
         self.render_mode = render_mode
         self._buf = _Buffers(self.observation_space, self._sim)
@@ -199,7 +221,7 @@ class RacerVectorEnv(VectorEnv):
         track: Optional[str] = None,
         config: ConfigLike = None,
         race_type: Optional[str] = None,
-        reward_function: Optional[Callable[[dict], float]] = None,
+        reward_function: RewardLike = None,
         threads: Optional[int] = None,
         copy: bool = True,
         render_mode: Optional[str] = None,
@@ -208,7 +230,8 @@ class RacerVectorEnv(VectorEnv):
         if num_envs < 1:
             raise ValueError(f"num_envs = {num_envs}: expected at least 1")
         self.config = env_config(track, config, race_type, **overrides)
-        self._sim = _racer.Sim(json.dumps(self.config), num_envs, 0, threads, reward_function, True)
+        reward = _reward_argument(reward_function, self.config)
+        self._sim = _racer.Sim(json.dumps(self.config), num_envs, 0, threads, reward, True)
         self.num_envs = num_envs
         self.single_observation_space, self.single_action_space = _spaces(self._sim)
         self.observation_space = batch_space(self.single_observation_space, num_envs)

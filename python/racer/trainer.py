@@ -48,9 +48,11 @@ class Trainer:
         `train/approx_kl`, `time/fps`, ..., `iteration`, `global_step`)."""
         return self._t.train_iteration()
 
-    def evaluate(self, episodes: int = 8, seed: Optional[int] = None, max_steps: int = 1500) -> dict:
-        """Deterministic episodes on fresh envs, each at most `max_steps` steps:
-        `mean_return`, `completion_rate`, `progress`, ..."""
+    def evaluate(self, episodes: int = 8, seed: Optional[int] = None, max_steps: Optional[int] = None) -> dict:
+        """Deterministic episodes as `racer train`'s training-time evaluation runs them (one
+        env per episode, env k starting at k/N of the lap on the first training track, seed
+        `seed + 1_000_000`, at most 5 000 steps each); `seed` and `max_steps` override the
+        protocol's. Returns `mean_return`, `completion_rate`, `progress`, ..."""
         return self._t.evaluate(episodes, seed, max_steps)
 
     def save(self, directory: Union[str, os.PathLike]) -> str:

@@ -205,3 +205,46 @@ def test_config_errors_name_the_key():
         racer.make(config={"reward_function": "fast"})
     with pytest.raises(ValueError, match="race_type"):
         racer.make(race_type="drag_race")
+
+
+def test_reward_function_as_a_file_path_works_as_in_toml_and_a_wrong_type_is_refused(tmp_path, monkeypatch):
+    # The `[env]` key's own form: a .py path (here relative to the working directory).
+    (tmp_path / "my_reward.py").write_text("def reward_function(params):\n    return 0.25\n")
+    monkeypatch.chdir(tmp_path)
+    env = gym.make("racer/TimeTrial-v0", reward_function="my_reward.py", **LIDAR)
+    env.reset(seed=0)
+    _, reward, *_ = env.step(2)
+    assert reward == pytest.approx(0.25)
+    assert env.unwrapped.config["reward_function"] == str(tmp_path / "my_reward.py")
+    # A built-in reward by name, as in TOML.
+    vec = racer.VectorEnv(num_envs=2, reward_function="head_to_bot", **LIDAR)
+    assert vec.config["reward_function"] == "head_to_bot"
+    # Refused when the env is made, not at the first step.
+    with pytest.raises(TypeError, match="reward_function must be a callable"):
+        gym.make("racer/TimeTrial-v0", reward_function=42, **LIDAR)
+    with pytest.raises(FileNotFoundError, match="no_such_reward.py"):
+        gym.make("racer/TimeTrial-v0", reward_function="no_such_reward.py", **LIDAR)
+
+
+def test_a_vector_env_splits_its_envs_over_extra_world_names():
+    # `env.extra_world_names` trains on several tracks in `racer train`; the Python vector
+    # env must drive them too, not only `world_name`.
+    vec = racer.VectorEnv(num_envs=2, track="reInvent2019_wide", extra_world_names=["Vegas_track"], **LIDAR)
+    vec.reset(seed=0)
+    vec.step(np.full(2, 2, dtype=np.int64))
+    lengths = [vec.params(i)["track_length"] for i in range(2)]
+    single = racer.VectorEnv(num_envs=2, track="Vegas_track", **LIDAR)
+    single.reset(seed=0)
+    single.step(np.full(2, 2, dtype=np.int64))
+    wide = racer.VectorEnv(num_envs=1, track="reInvent2019_wide", **LIDAR)
+    wide.reset(seed=0)
+    wide.step(np.full(1, 2, dtype=np.int64))
+    assert lengths[0] == pytest.approx(wide.params(0)["track_length"])
+    assert lengths[1] == pytest.approx(single.params(0)["track_length"])
+    assert lengths[0] != pytest.approx(lengths[1])
+
+
+def test_race_types_come_from_the_simulator():
+    assert list(racer.env.RACE_TYPES) == ["time_trial", "object_avoidance", "head_to_bot"]
+    assert racer.env.RACE_TYPES["object_avoidance"]["number_of_obstacles"] == 6
+    assert racer.env.RACE_TYPES["head_to_bot"]["number_of_bot_cars"] == 3

@@ -51,8 +51,9 @@ impl Sim {
     ) -> PyResult<Self> {
         let cfg: EnvConfig = serde_json::from_str(config_json).map_err(|e| value_error(format!("env config: {e}")))?;
         cfg.validate().map_err(value_error)?;
-        let shared = match reward {
-            None => EnvShared::new(&cfg).map_err(value_error)?,
+        // One per track (`extra_world_names`): the envs split over them as in `racer train`.
+        let tracks = match reward {
+            None => EnvShared::new_per_track(&cfg, racer_python::PYTHON_REWARDS).map_err(value_error)?,
             Some(f) => {
                 let label = Python::attach(|py| {
                     f.bind(py)
@@ -62,10 +63,10 @@ impl Sim {
                 });
                 let limit = Duration::from_secs_f64(cfg.reward_time_limit);
                 let factory = PythonReward::from_callable(f, format!("<python function {label}>"), limit);
-                EnvShared::with_reward(&cfg, factory).map_err(value_error)?
+                EnvShared::per_track_with_reward(&cfg, factory).map_err(value_error)?
             }
         };
-        let mut env = VecEnv::from_shared(shared, num_envs, seed, threads);
+        let mut env = VecEnv::from_track_set(tracks, num_envs, seed, threads);
         env.set_autoreset(autoreset);
         Ok(Sim { env })
     }
@@ -315,6 +316,24 @@ fn default_config_json() -> PyResult<String> {
     serde_json::to_string(&EnvConfig::default()).map_err(value_error)
 }
 
+/// The race types (racer-sim's `RaceType::ALL`, the one place they are named) as JSON:
+/// `[[name, {number_of_obstacles, number_of_bot_cars, reward_function}], ...]` in the
+/// paper's order.
+#[pyfunction]
+fn race_types_json() -> PyResult<String> {
+    let table: Vec<serde_json::Value> = racer_sim::scenario::RaceType::ALL
+        .iter()
+        .map(|i| {
+            serde_json::json!([i.name, {
+                "number_of_obstacles": i.obstacles,
+                "number_of_bot_cars": i.bots,
+                "reward_function": i.reward,
+            }])
+        })
+        .collect();
+    serde_json::to_string(&table).map_err(value_error)
+}
+
 /// The env config of a TOML file (a simulator TOML), as JSON; a relative reward file is
 /// resolved against the file's folder.
 #[pyfunction]
@@ -325,12 +344,12 @@ fn config_json_from_toml(path: &str) -> PyResult<String> {
 
 #[pymodule]
 fn _racer(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    racer_python::install();
     m.add_class::<Sim>()?;
     m.add_class::<trainer::Trainer>()?;
     m.add_class::<policy::Policy>()?;
     m.add_function(wrap_pyfunction!(track_names, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
+    m.add_function(wrap_pyfunction!(race_types_json, m)?)?;
     m.add_function(wrap_pyfunction!(config_json_from_toml, m)?)?;
     Ok(())
 }

@@ -8,6 +8,7 @@ use pyo3::types::PyDict;
 use racer_rl::{evaluate, DeviceChoice, PolicyConfig, PpoConfig, Trainer as RlTrainer, TrainerConfig};
 use racer_sim::config::EnvConfig;
 use racer_sim::env::EnvShared;
+use racer_sim::scenario::{evaluation_config, evaluation_env, training_env, EvalProtocol, Venue};
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::VectorEnv;
 use serde::Deserialize;
@@ -69,7 +70,16 @@ impl Trainer {
             spec.ppo.total_iterations = n;
         }
         spec.ppo.validate(spec.num_envs).map_err(rl_error)?;
-        let shared = EnvShared::new(&spec.env).map_err(value_error)?;
+        // Every training track (`env.extra_world_names`), as `racer train` builds them.
+        let env = training_env(
+            &spec.env,
+            racer_python::PYTHON_REWARDS,
+            spec.num_envs,
+            spec.seed,
+            spec.threads,
+        )
+        .map_err(value_error)?;
+        let shared = Arc::clone(env.shared());
         let cfg = TrainerConfig {
             ppo: spec.ppo,
             policy: spec.policy,
@@ -79,7 +89,6 @@ impl Trainer {
         let trainer = py
             .detach(|| RlTrainer::new(cfg, shared.obs_spec(), &shared.action_space().spec()))
             .map_err(rl_error)?;
-        let env = VecEnv::from_shared(Arc::clone(&shared), spec.num_envs, spec.seed, spec.threads);
         Ok(Trainer {
             trainer,
             env,
@@ -102,24 +111,33 @@ impl Trainer {
         Ok(d)
     }
 
-    /// Runs `episodes` deterministic episodes on fresh envs of the training config (fixed
-    /// start spread over the lap), each at most `max_steps` long (an untrained deterministic
-    /// policy can circle forever); returns `mean_return`, `completion_rate`, `progress`, ….
-    #[pyo3(signature = (episodes=8, seed=None, max_steps=1500))]
+    /// Runs `episodes` deterministic episodes as `racer train`'s training-time evaluation
+    /// does (racer-sim's `EvalProtocol::training_time`: the first training track as
+    /// trained, env k of N starting at k/N of the lap, seed `seed + 1 000 000`, each episode
+    /// at most 5 000 steps, since an untrained deterministic policy can circle forever);
+    /// `seed` and `max_steps` override the protocol's. Returns `mean_return`,
+    /// `completion_rate`, `progress`, ….
+    #[pyo3(signature = (episodes=8, seed=None, max_steps=None))]
     fn evaluate<'py>(
         &mut self,
         py: Python<'py>,
         episodes: usize,
         seed: Option<u64>,
-        max_steps: u64,
+        max_steps: Option<u64>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let mut cfg = self.shared.config().clone().for_evaluation();
-        cfg.change_start_position = true;
-        cfg.max_steps = cfg.max_steps.min(max_steps.max(1));
-        let shared = EnvShared::new(&cfg).map_err(value_error)?;
-        let n = episodes.clamp(1, 8);
-        let mut env = VecEnv::from_shared(shared, n, 0, None);
-        let seed = seed.unwrap_or(self.seed.wrapping_add(1_000_003));
+        let agent = self.shared.config();
+        let mut protocol = EvalProtocol::training_time(agent, self.seed, episodes.max(1));
+        if let Some(seed) = seed {
+            protocol.seed = seed;
+        }
+        if let Some(m) = max_steps {
+            protocol.max_steps = agent.max_steps.min(m.max(1));
+        }
+        let cfg = evaluation_config(agent, &Venue::AsTrained, &protocol);
+        // The training env's reward function, not a second load of its file.
+        let shared = EnvShared::with_reward(&cfg, self.shared.reward()).map_err(value_error)?;
+        let mut env = evaluation_env(shared, &protocol, None);
+        let seed = protocol.seed;
         // With the GIL held: a libtorch module is not Sync, so `&Trainer` cannot cross into
         // `detach`. The envs' worker threads never need the GIL.
         let t = &self.trainer;
@@ -157,7 +175,7 @@ impl Trainer {
             dir
         };
         let t = py.detach(|| RlTrainer::resume(Path::new(&json))).map_err(rl_error)?;
-        racer_rl::checkpoint::check_env_fits(
+        racer_sim::vector::check_spaces_fit(
             (t.observation_spec(), t.action_spec()),
             (self.shared.obs_spec(), &self.shared.action_space().spec()),
         )

@@ -3,9 +3,10 @@
 //! The DeepRacer user's own `def reward_function(params): ... return float(reward)`, called
 //! from racer-sim's environments through CPython (pyo3), with no subprocess per step.
 //!
-//! - In the `racer` program the interpreter is embedded: [`install`] registers
-//!   [`PythonRewardProvider`] with racer-sim, so any `reward_function = "some/file.py"` in a
-//!   config loads the file (the interpreter starts on the first such load).
+//! - In the `racer` program the interpreter is embedded: the program passes
+//!   [`PythonRewardProvider`] to racer-sim wherever it builds an env, so any
+//!   `reward_function = "some/file.py"` in a config loads the file (the interpreter starts on
+//!   the first such load).
 //! - In the Python package (`racer-py`) the host interpreter is used, and a Python callable
 //!   can be passed directly ([`PythonReward::from_callable`]).
 //!
@@ -24,7 +25,6 @@
 use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
-use racer_sim::config::EnvConfig;
 use racer_sim::params::RewardParams;
 use racer_sim::reward::{RewardError, RewardFactory, RewardFn, RewardInput, RewardProvider};
 use std::ffi::CString;
@@ -36,19 +36,16 @@ use std::time::{Duration, Instant};
 /// Largest reward file read (a console reward function is a few kB).
 const MAX_SOURCE_BYTES: u64 = 1 << 20;
 
-/// Registers the embedded-Python reward provider with racer-sim (idempotent). The
-/// interpreter itself starts on the first load of a reward file.
-pub fn install() {
-    racer_sim::reward::set_reward_provider(Box::new(PythonRewardProvider));
-}
-
-/// racer-sim's [`RewardProvider`] for `*.py` reward files.
+/// racer-sim's [`RewardProvider`] for `*.py` reward files. The interpreter starts on the
+/// first load of a reward file.
 pub struct PythonRewardProvider;
 
+/// The provider, to pass where an env is built (`EnvShared::with_provider`).
+pub const PYTHON_REWARDS: &PythonRewardProvider = &PythonRewardProvider;
+
 impl RewardProvider for PythonRewardProvider {
-    fn load(&self, cfg: &EnvConfig) -> Result<Arc<dyn RewardFactory>, RewardError> {
-        let limit = Duration::from_secs_f64(cfg.reward_time_limit);
-        Ok(PythonReward::from_file(Path::new(&cfg.reward_function), limit)?)
+    fn load(&self, file: &Path, time_limit: Duration) -> Result<Arc<dyn RewardFactory>, RewardError> {
+        Ok(PythonReward::from_file(file, time_limit)?)
     }
 }
 

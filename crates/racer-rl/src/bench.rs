@@ -7,8 +7,8 @@ use racer_sim::vector::{ActionSpec, ObsDtype, ObsSpec};
 use tch::{nn, Kind, Tensor};
 
 use crate::adam::Adam;
+use crate::loss::{clipped_surrogate_loss, value_loss};
 use crate::policy::{ObsTensors, Policy, PolicyConfig};
-use crate::ppo::{clipped_surrogate_loss, value_loss};
 use crate::RlError;
 
 /// Results of [`bench_learner`], in milliseconds.

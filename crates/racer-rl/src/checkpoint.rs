@@ -18,10 +18,12 @@ use serde::{Deserialize, Serialize};
 use tch::{nn, Tensor};
 
 use crate::adam::Adam;
+use crate::config::TrainerConfig;
 use crate::files::{sha256_file, write_atomic_with};
 use crate::policy::Policy;
-use crate::ppo::{Trainer, TrainerConfig, WindowEpisode};
+use crate::ppo::Trainer;
 use crate::reward_scale::RunningMeanStd;
+use crate::stats::WindowEpisode;
 use crate::RlError;
 
 /// Format version of [`CheckpointMeta`].
@@ -125,30 +127,6 @@ fn json_safe(spec: &ObsSpec) -> ObsSpec {
         p.high = p.high.clamp(f32::MIN, f32::MAX);
     }
     s
-}
-
-/// Whether a network trained on `trained` (observation, action) can act in an env with
-/// `now`: `Err` says which sensor, size or action space differs. Every place a checkpoint
-/// meets an env uses this (training, resume, warm start, eval, video, the pipeline).
-pub fn check_env_fits(trained: (&ObsSpec, &ActionSpec), now: (&ObsSpec, &ActionSpec)) -> Result<(), String> {
-    if let Some(d) = trained.0.layout_difference(now.0) {
-        return Err(d);
-    }
-    if trained.1 != now.1 {
-        return Err(format!(
-            "the action space differs: {} in training, {} in the env",
-            describe_action(trained.1),
-            describe_action(now.1)
-        ));
-    }
-    Ok(())
-}
-
-fn describe_action(a: &ActionSpec) -> String {
-    match a {
-        ActionSpec::Discrete { n } => format!("{n} discrete actions"),
-        ActionSpec::Continuous { low, high } => format!("continuous, low {low:?}, high {high:?}"),
-    }
 }
 
 /// Checks `file` (in `dir`) against the checksum `meta` recorded for it, if any.
@@ -432,6 +410,28 @@ impl Trainer {
         Ok(t)
     }
 
+    /// Resumes from `json` as the run is configured now (`config`: the experiment's
+    /// settings). Every key must equal the checkpoint's, except two that a resume may change
+    /// and that then take `config`'s value: `ppo.total_iterations` (a run extended to more
+    /// iterations: with `ppo.anneal_lr` the learning rate is annealed to 0 at the new end,
+    /// from where it stands) and `device` (resuming on another machine). Any other
+    /// difference is [`RlError::ResumeMismatch`], naming each key: a checkpoint's
+    /// learning state means nothing under other hyperparameters, and silently keeping the
+    /// checkpoint's would train something other than the config says.
+    pub fn resume_as(json: &Path, config: &TrainerConfig) -> Result<Trainer, RlError> {
+        let meta = read_meta(json)?;
+        let differences = config_differences(&meta.config, config)?;
+        if !differences.is_empty() {
+            return Err(RlError::ResumeMismatch {
+                path: json.to_path_buf(),
+                differences,
+            });
+        }
+        let mut t = Trainer::new(config.clone(), &meta.observation_spec, &meta.action_spec)?;
+        t.load(json, LoadMode::Resume)?;
+        Ok(t)
+    }
+
     /// Loads a checkpoint into this trainer. The observation layout must fit, and the
     /// network too (exactly for [`LoadMode::Resume`]; for [`LoadMode::WeightsOnly`] it may
     /// have grown, as [`Trainer::warm_start`] says), else [`RlError::CheckpointMismatch`]
@@ -459,7 +459,7 @@ impl Trainer {
             path: json.into(),
             what,
         };
-        check_env_fits(
+        racer_sim::vector::check_spaces_fit(
             (&meta.observation_spec, &meta.action_spec),
             (&self.obs_spec, &self.action_spec),
         )
@@ -507,5 +507,39 @@ impl Trainer {
         };
         self.reset_rollout_state();
         Ok(fit)
+    }
+}
+
+/// The keys of `now` that differ from `trained` (dotted, `ppo.learning_rate`), with both
+/// values, except those a resume may change ([`Trainer::resume_as`]).
+pub fn config_differences(trained: &TrainerConfig, now: &TrainerConfig) -> Result<Vec<String>, RlError> {
+    const MAY_CHANGE: [&str; 2] = ["ppo.total_iterations", "device"];
+    let json = |c: &TrainerConfig| serde_json::to_value(c).map_err(|e| RlError::Config(format!("trainer config: {e}")));
+    let (a, b) = (json(trained)?, json(now)?);
+    let mut out = Vec::new();
+    diff_values("", &a, &b, &mut out);
+    out.retain(|(k, _)| !MAY_CHANGE.contains(&k.as_str()));
+    Ok(out.into_iter().map(|(_, d)| d).collect())
+}
+
+fn diff_values(prefix: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<(String, String)>) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            for k in keys {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                let null = Value::Null;
+                diff_values(&key, x.get(k).unwrap_or(&null), y.get(k).unwrap_or(&null), out);
+            }
+        }
+        _ if a != b => out.push((prefix.to_string(), format!("{prefix}: {a} in the checkpoint, {b} now"))),
+        _ => {}
     }
 }

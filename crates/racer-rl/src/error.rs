@@ -64,6 +64,18 @@ pub enum RlError {
         expected: String,
         actual: String,
     },
+    /// A run was resumed with settings other than those its checkpoint trained with.
+    #[error(
+        "{path} was trained with other settings than the config asks for now: {}. Resume with the \
+         settings the run started with (its config.toml records them), or train into a new directory \
+         (only `iterations` and `device` may change on a resume)",
+        .differences.join("; ")
+    )]
+    ResumeMismatch {
+        path: std::path::PathBuf,
+        /// `key: checkpoint value → config value`, one per key that differs.
+        differences: Vec<String>,
+    },
     /// CUDA was requested but is not available.
     #[error("device 'cuda' requested but CUDA is not available to libtorch")]
     CudaUnavailable,

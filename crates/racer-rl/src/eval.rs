@@ -1,12 +1,55 @@
-//! Evaluation: run a policy for a number of episodes on an env and summarise them.
+//! Evaluation: a policy as a [`Driver`] of racer-sim's episode runner, and the summary of
+//! the episodes it drives.
 
-use racer_sim::vector::VectorEnv;
+use racer_sim::episodes::{run_episodes, Driver, EpisodePlan};
+use racer_sim::vector::{Actions, EpisodeSummary, ObsBatch, VectorEnv};
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
 
+use crate::act::{act, ActBuffers};
 use crate::policy::Policy;
-use crate::ppo::{act, ActBuffers};
 use crate::RlError;
+
+/// A policy driving envs: argmax / mean actions when `deterministic`, else sampled from its
+/// own RNG. Its frame stack and GRU state follow the episodes
+/// ([`Driver::episodes_ended`]).
+pub struct PolicyDriver<'a> {
+    policy: &'a Policy,
+    device: tch::Device,
+    deterministic: bool,
+    rng: Pcg64,
+    buffers: ActBuffers,
+}
+
+impl<'a> PolicyDriver<'a> {
+    /// `seed` seeds the sampling RNG (unused when `deterministic`).
+    pub fn new(policy: &'a Policy, device: tch::Device, deterministic: bool, seed: u64) -> Self {
+        PolicyDriver {
+            policy,
+            device,
+            deterministic,
+            rng: Pcg64::seed_from_u64(seed),
+            buffers: ActBuffers::default(),
+        }
+    }
+}
+
+impl Driver for PolicyDriver<'_> {
+    fn act(&mut self, obs: &ObsBatch) -> Actions<'_> {
+        act(
+            self.policy,
+            obs,
+            self.device,
+            self.deterministic,
+            &mut self.rng,
+            &mut self.buffers,
+        );
+        self.buffers.actions(self.policy.action_kind())
+    }
+    fn episodes_ended(&mut self, done: &[bool]) {
+        self.buffers.episode_starts(done);
+    }
+}
 
 /// Summary of an evaluation.
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -24,9 +67,9 @@ pub struct EvalStats {
     pub returns: Vec<f64>,
 }
 
-/// Runs `episodes` episodes (deterministic = argmax/mean actions) after `env.reset(seed)`.
-/// As SB3's `evaluate_policy`, env `i` contributes at most ⌈episodes / N⌉ episodes, so short
-/// episodes are not over-counted.
+/// Runs `episodes` episodes (deterministic = argmax/mean actions) after `env.reset(seed)`
+/// through racer-sim's runner ([`run_episodes`]: env `i` contributes at most ⌈episodes / N⌉
+/// episodes, as SB3's `evaluate_policy`).
 pub fn evaluate(
     policy: &Policy,
     device: tch::Device,
@@ -35,68 +78,50 @@ pub fn evaluate(
     seed: u64,
     deterministic: bool,
 ) -> Result<EvalStats, RlError> {
-    let n = env.num_envs();
-    let target = episodes.div_ceil(n.max(1));
-    let mut counts = vec![0usize; n];
-    let mut rng = Pcg64::seed_from_u64(seed);
-    let mut buf = ActBuffers::default();
-    let mut obs = env.reset(seed).clone();
-    let kind = policy.action_kind();
-    let mut finished = Vec::new();
-    let mut done = vec![false; n];
-    let max_steps = 10_000_000usize;
-    let mut steps = 0;
-    while finished.len() < episodes && steps < max_steps {
-        act(policy, &obs, device, deterministic, &mut rng, &mut buf);
-        let step = env.step(buf.actions(kind))?;
-        done.iter_mut()
-            .zip(step.terminated.iter().zip(step.truncated.iter()))
-            .for_each(|(d, (&te, &tr))| *d = te || tr);
-        buf.episode_starts(&done);
-        for e in &step.finished {
-            if counts[e.env_index] < target && finished.len() < episodes {
-                counts[e.env_index] += 1;
-                finished.push(e.clone());
-            }
-        }
-        obs.f32_data.copy_from_slice(&step.obs.f32_data);
-        obs.u8_data.copy_from_slice(&step.obs.u8_data);
-        steps += 1;
-    }
-    let k = finished.len().max(1) as f64;
-    let mut names: Vec<&'static str> = finished
-        .iter()
-        .flat_map(|e| e.metrics.iter().map(|(n, _)| *n))
-        .collect();
-    names.sort();
-    names.dedup();
-    let metric = |name: &str| -> Vec<f64> {
-        finished
-            .iter()
-            .filter_map(|e| e.metrics.iter().find(|(n, _)| *n == name).map(|(_, v)| *v))
-            .collect()
-    };
-    let metric_means = names
-        .iter()
-        .map(|name| {
-            let v = metric(name);
-            (name.to_string(), v.iter().sum::<f64>() / v.len().max(1) as f64)
-        })
-        .collect();
-    let progress = metric("progress");
-    Ok(EvalStats {
-        episodes: finished.len(),
-        mean_return: finished.iter().map(|e| e.episode_return).sum::<f64>() / k,
-        mean_length: finished.iter().map(|e| e.length as f64).sum::<f64>() / k,
-        metric_means,
-        max_progress: (!progress.is_empty()).then(|| progress.iter().cloned().fold(f64::MIN, f64::max)),
-        completion_rate: (!progress.is_empty())
-            .then(|| progress.iter().filter(|&&p| p >= 100.0).count() as f64 / progress.len() as f64),
-        returns: finished.iter().map(|e| e.episode_return).collect(),
-    })
+    let mut driver = PolicyDriver::new(policy, device, deterministic, seed);
+    let finished = run_episodes(env, &mut driver, &EpisodePlan::new(episodes, seed), &mut ()).map_err(|e| match e {
+        racer_sim::episodes::RunError::Env(e) => RlError::Env(e),
+        other => RlError::Config(other.to_string()),
+    })?;
+    Ok(EvalStats::of(&finished))
 }
 
 impl EvalStats {
+    /// The summary of finished episodes.
+    pub fn of(finished: &[EpisodeSummary]) -> EvalStats {
+        let k = finished.len().max(1) as f64;
+        let mut names: Vec<&'static str> = finished
+            .iter()
+            .flat_map(|e| e.metrics.iter().map(|(n, _)| *n))
+            .collect();
+        names.sort();
+        names.dedup();
+        let metric = |name: &str| -> Vec<f64> {
+            finished
+                .iter()
+                .filter_map(|e| e.metrics.iter().find(|(n, _)| *n == name).map(|(_, v)| *v))
+                .collect()
+        };
+        let metric_means = names
+            .iter()
+            .map(|name| {
+                let v = metric(name);
+                (name.to_string(), v.iter().sum::<f64>() / v.len().max(1) as f64)
+            })
+            .collect();
+        let progress = metric("progress");
+        EvalStats {
+            episodes: finished.len(),
+            mean_return: finished.iter().map(|e| e.episode_return).sum::<f64>() / k,
+            mean_length: finished.iter().map(|e| e.length as f64).sum::<f64>() / k,
+            metric_means,
+            max_progress: (!progress.is_empty()).then(|| progress.iter().cloned().fold(f64::MIN, f64::max)),
+            completion_rate: (!progress.is_empty())
+                .then(|| progress.iter().filter(|&&p| p >= 100.0).count() as f64 / progress.len() as f64),
+            returns: finished.iter().map(|e| e.episode_return).collect(),
+        }
+    }
+
     /// `eval/*` scalars for the metrics log (SB3's `eval/mean_reward`, `eval/mean_ep_length`,
     /// plus the paper's progress and completion figures when the env reports progress).
     pub fn scalars(&self) -> Vec<(String, f64)> {

@@ -17,9 +17,11 @@
 //!
 //! libtorch comes from `scripts/setup-libtorch.sh` (see `.cargo/config.toml`).
 
+pub mod act;
 pub mod adam;
 pub mod bench;
 pub mod checkpoint;
+pub mod config;
 pub mod device;
 pub mod envs;
 pub mod error;
@@ -28,19 +30,23 @@ pub mod fault;
 pub mod files;
 pub mod frames;
 pub mod gae;
+pub mod loss;
 pub mod metrics;
 pub mod policy;
 pub mod ppo;
 pub mod reward_scale;
 pub mod rollout;
 pub mod run;
+pub mod stats;
 pub mod tensorboard;
 
 pub use checkpoint::{CheckpointMeta, LoadMode, WarmStart};
+pub use config::{PpoConfig, TrainerConfig};
 pub use device::DeviceChoice;
 pub use error::RlError;
-pub use eval::{evaluate, EvalStats};
+pub use eval::{evaluate, EvalStats, PolicyDriver};
 pub use metrics::MetricsLogger;
 pub use policy::{Policy, PolicyConfig};
-pub use ppo::{IterationStats, PpoConfig, Trainer, TrainerConfig};
+pub use ppo::Trainer;
 pub use run::{run, IterationReport, RunOptions};
+pub use stats::IterationStats;

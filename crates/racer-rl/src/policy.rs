@@ -100,14 +100,14 @@ pub struct PolicyConfig {
     /// Width of a GRU between the encoder and the heads: a recurrent policy (0, the default,
     /// is the paper's feed-forward one). It sees the episode so far, not one frame: how fast a
     /// bot moves, which way it turns. Trained with sequence minibatches
-    /// ([`crate::ppo::PpoConfig`]; see [`Policy::forward_sequence`]).
+    /// (`PpoConfig`; see [`Policy::forward_sequence`]).
     pub gru_hidden: i64,
     /// Frames the policy sees at once: the current observation and the `frame_stack − 1`
     /// before it in the episode (1, the default, is the paper's single frame). Each camera
     /// eye's CNN and the LiDAR's Conv1d take the frames as input channels, oldest first; an
     /// episode's first frame stands in for the frames before it (gymnasium's
     /// `FrameStackObservation` padding). The env is unchanged: the rollout keeps each frame
-    /// once and the stacks are gathered by index (see [`crate::ppo::ActBuffers`]).
+    /// once and the stacks are gathered by index (see `ActBuffers` in the act module).
     pub frame_stack: usize,
 }
 

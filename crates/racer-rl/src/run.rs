@@ -16,7 +16,8 @@ use racer_sim::vector::VectorEnv;
 
 use crate::eval::{evaluate, EvalStats};
 use crate::metrics::MetricsLogger;
-use crate::ppo::{IterationStats, Trainer};
+use crate::ppo::Trainer;
+use crate::stats::IterationStats;
 use crate::RlError;
 
 /// Schedule of a run (paper Table 3: evaluation and checkpoint every 10 iterations).

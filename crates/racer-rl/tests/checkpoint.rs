@@ -252,3 +252,44 @@ fn warm_start_grows_a_feed_forward_network_into_a_frame_stack_or_a_gru() {
     ));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn a_resume_refuses_other_settings_by_name_but_takes_new_iterations() {
+    let mut env = CartPole::new(4);
+    let mut cfg = small_config(3);
+    cfg.ppo.anneal_lr = true;
+    cfg.ppo.total_iterations = 2;
+    let mut a = Trainer::new(cfg.clone(), env.observation_spec(), env.action_spec()).unwrap();
+    a.train_iteration(&mut env).unwrap();
+    let dir = tmp("resume-as");
+    let json = a.save_checkpoint(&dir, "iter_000001", None).unwrap();
+
+    // The same settings resume exactly.
+    assert_eq!(Trainer::resume_as(&json, &cfg).unwrap().iteration(), 1);
+    // Other hyperparameters: an error naming every key and both values.
+    let mut other = cfg.clone();
+    other.ppo.learning_rate = 1e-4;
+    other.ppo.epochs = 3;
+    let e = Trainer::resume_as(&json, &other).err().expect("a mismatch");
+    let msg = e.to_string();
+    assert!(matches!(e, RlError::ResumeMismatch { .. }), "{msg}");
+    assert!(
+        msg.contains("ppo.learning_rate: 0.0003 in the checkpoint, 0.0001 now"),
+        "{msg}"
+    );
+    assert!(msg.contains("ppo.epochs: 2 in the checkpoint, 3 now"), "{msg}");
+    // More iterations: taken, so an annealed learning rate does not reach 0 at the old end.
+    let mut longer = cfg.clone();
+    longer.ppo.total_iterations = 4;
+    let mut b = Trainer::resume_as(&json, &longer).unwrap();
+    assert_eq!(b.config().ppo.total_iterations, 4);
+    let stats = b.train_iteration(&mut env).unwrap();
+    let lr = stats
+        .scalars()
+        .into_iter()
+        .find(|(k, _)| k == "train/learning_rate")
+        .map(|(_, v)| v);
+    // CleanRL's schedule at iteration 2 of 4: 3e-4 · (1 − 1/4).
+    assert!((lr.unwrap() - 2.25e-4).abs() < 1e-9, "{lr:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

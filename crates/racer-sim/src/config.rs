@@ -41,27 +41,13 @@
 use crate::action::ActionSpace;
 use crate::camera::{CameraConfig, CameraKind};
 use crate::car::{CarModel, CarParams, DynamicParams};
+pub use crate::error::ConfigError;
 use crate::lidar::{LidarLayout, LidarParams};
 use crate::objects::{BotParams, Lane, ObstacleParams};
 pub use crate::randomization::RandomizationConfig;
 use crate::reward::{is_reward_file, REWARD_FUNCTIONS};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-
-/// A configuration that cannot be used, naming the field and what was expected.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    #[error("{file}: {message}")]
-    Parse { file: String, message: String },
-    #[error("cannot read {file}: {source}")]
-    Io {
-        file: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("invalid value for `{field}`: {message}")]
-    Invalid { field: String, message: String },
-}
 
 /// Most obstacles (`number_of_obstacles` or `object_positions` entries) a config may ask for.
 pub const MAX_OBSTACLES: usize = 50;
@@ -362,29 +348,6 @@ impl Default for EnvConfig {
     }
 }
 
-/// The three DeepRacer race types, as a shorthand for obstacle/bot counts and reward.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RaceType {
-    TimeTrial,
-    ObjectAvoidance,
-    HeadToBot,
-}
-
-impl std::str::FromStr for RaceType {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s.to_ascii_lowercase().replace('-', "_").as_str() {
-            "time_trial" | "tt" => Ok(RaceType::TimeTrial),
-            "object_avoidance" | "obstacle_avoidance" | "oa" => Ok(RaceType::ObjectAvoidance),
-            "head_to_bot" | "h2b" => Ok(RaceType::HeadToBot),
-            _ => Err(format!(
-                "unknown race type {s:?}; expected time_trial, object_avoidance or head_to_bot"
-            )),
-        }
-    }
-}
-
 impl EnvConfig {
     /// Reads a TOML file holding just the environment table's keys.
     pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
@@ -456,42 +419,6 @@ impl EnvConfig {
             "action_space_type": self.action_space.type_name(),
             "version": "5",
         })
-    }
-
-    /// Sets obstacle/bot counts and the reward function for a race type, as the GT
-    /// project does (time trial 0/0, object avoidance 6 boxes, head-to-bot 3 bots).
-    pub fn with_race_type(mut self, race: RaceType) -> Self {
-        let (obstacles, bots, reward) = match race {
-            RaceType::TimeTrial => (0, 0, "time_trial"),
-            RaceType::ObjectAvoidance => (6, 0, "object_avoidance"),
-            RaceType::HeadToBot => (0, 3, "head_to_bot"),
-        };
-        self.number_of_obstacles = obstacles;
-        self.object_positions.clear();
-        self.number_of_bot_cars = bots;
-        self.reward_function = reward.into();
-        self
-    }
-
-    /// The race type these counts describe (the simapp decides it the same way).
-    pub fn race_type(&self) -> RaceType {
-        if self.number_of_bot_cars > 0 {
-            RaceType::HeadToBot
-        } else if self.number_of_obstacles > 0 || !self.object_positions.is_empty() {
-            RaceType::ObjectAvoidance
-        } else {
-            RaceType::TimeTrial
-        }
-    }
-
-    /// Evaluation defaults: fixed start, fixed direction (the simapp's evaluation worker),
-    /// one track. The training tracks of a multi-track agent (`extra_world_names`) are
-    /// dropped: evaluation drives `world_name` alone, so it may name one of them.
-    pub fn for_evaluation(mut self) -> Self {
-        self.change_start_position = false;
-        self.alternate_driving_direction = false;
-        self.extra_world_names.clear();
-        self
     }
 
     /// Checks every value that has an impossible range. Track existence is checked when
@@ -766,7 +693,6 @@ speed_time_constant = 0.0
         assert_eq!(c.camera_config().unwrap().kind, CameraKind::FrontRgb);
         assert_eq!(c.action_space.type_name(), "continuous");
         assert_eq!(c.car_params().speed_time_constant, 0.0);
-        assert_eq!(c.race_type(), RaceType::ObjectAvoidance);
     }
 
     #[test]
@@ -838,17 +764,6 @@ speed_time_constant = 0.0
         let e = EnvConfig::from_toml_file(&path).unwrap_err().to_string();
         std::fs::remove_file(&path).unwrap();
         assert!(e.contains("racer-config") && e.contains("larger than 1024 kB"), "{e}");
-    }
-
-    #[test]
-    fn race_types() {
-        let c = EnvConfig::default().with_race_type(RaceType::HeadToBot);
-        assert_eq!((c.number_of_bot_cars, c.reward_function.as_str()), (3, "head_to_bot"));
-        assert_eq!(c.race_type(), RaceType::HeadToBot);
-        assert_eq!("oa".parse::<RaceType>().unwrap(), RaceType::ObjectAvoidance);
-        assert!("drift".parse::<RaceType>().is_err());
-        let e = EnvConfig::default().for_evaluation();
-        assert!(!e.change_start_position && !e.alternate_driving_direction);
     }
 
     #[test]

@@ -22,7 +22,10 @@ use crate::lidar::{Lidar, LidarParams};
 use crate::objects::{BotParams, Collision, Lane, ObstacleParams, World};
 use crate::params::{compute_progress, RewardParams};
 use crate::randomization::{image_lut, jitter_image, noisy_speed, perturb_lidar, EpisodeRandomization, Plan};
-use crate::reward::{reward_factory, RewardError, RewardFactory, RewardFn, RewardInput};
+pub use crate::reward::RewardFailure;
+use crate::reward::{
+    reward_factory, BuiltInRewards, RewardError, RewardFactory, RewardFn, RewardInput, RewardProvider,
+};
 use crate::track::{find_prev_next, LoadOptions, Track, TrackError};
 use crate::vector::{ObsDtype, ObsSpec};
 use rand::{RngCore, SeedableRng};
@@ -80,7 +83,7 @@ fn widest_scale(track: &Track, failing: f64) -> f64 {
 const CLOSEST_OBJ_GAP: f64 = 1.0;
 
 /// Everything that does not change between steps or episodes, shared by all envs of a
-/// [`crate::vec_env::VecEnv`]: the tracks in both directions, the camera's pre-computed
+/// `VecEnv`: the tracks in both directions, the camera's pre-computed
 /// rays and texture, the LiDAR beam table, the observation layout, and the variants
 /// `[randomization]` picks from.
 pub struct EnvShared {
@@ -110,19 +113,44 @@ pub struct EnvShared {
 
 impl EnvShared {
     /// Validates the config, loads the track and builds the sensors and the reward function
-    /// (a built-in name, or a file through the registered [`crate::reward::RewardProvider`]).
+    /// (a built-in name; a reward file needs [`EnvShared::with_provider`]).
     pub fn new(cfg: &EnvConfig) -> Result<Arc<Self>, EnvBuildError> {
+        Self::with_provider(cfg, &BuiltInRewards)
+    }
+
+    /// Like [`EnvShared::new`], with reward files loaded by `rewards` (racer-python's
+    /// embedded Python in the `racer` program and the Python package).
+    pub fn with_provider(cfg: &EnvConfig, rewards: &dyn RewardProvider) -> Result<Arc<Self>, EnvBuildError> {
         cfg.validate()?;
-        let reward = reward_factory(cfg).map_err(EnvBuildError::Reward)?;
-        Self::build(cfg, reward)
+        Self::build(cfg, Self::load_reward(cfg, rewards)?)
+    }
+
+    fn load_reward(cfg: &EnvConfig, rewards: &dyn RewardProvider) -> Result<Arc<dyn RewardFactory>, EnvBuildError> {
+        let limit = std::time::Duration::from_secs_f64(cfg.reward_time_limit);
+        reward_factory(&cfg.reward_function, limit, rewards).map_err(EnvBuildError::Reward)
+    }
+
+    /// The loaded reward function, to build another env of the same run without loading
+    /// (compiling) it again ([`EnvShared::with_reward`]).
+    pub fn reward(&self) -> Arc<dyn RewardFactory> {
+        Arc::clone(&self.reward)
     }
 
     /// One [`EnvShared`] per track of a training vector env: `world_name`, then each of
     /// `extra_world_names` (see [`EnvConfig::extra_world_names`]), sharing one reward
     /// function. Their observation and action spaces are the same (only the track differs).
-    pub fn new_per_track(cfg: &EnvConfig) -> Result<Vec<Arc<Self>>, EnvBuildError> {
+    pub fn new_per_track(cfg: &EnvConfig, rewards: &dyn RewardProvider) -> Result<Vec<Arc<Self>>, EnvBuildError> {
         cfg.validate()?;
-        let reward = reward_factory(cfg).map_err(EnvBuildError::Reward)?;
+        Self::per_track_with_reward(cfg, Self::load_reward(cfg, rewards)?)
+    }
+
+    /// Like [`EnvShared::new_per_track`] with a reward function given directly (a Python
+    /// callable from the Python package); `cfg.reward_function` is then only a label.
+    pub fn per_track_with_reward(
+        cfg: &EnvConfig,
+        reward: Arc<dyn RewardFactory>,
+    ) -> Result<Vec<Arc<Self>>, EnvBuildError> {
+        cfg.validate()?;
         let mut set = vec![Self::build(cfg, Arc::clone(&reward))?];
         for (index, name) in cfg.extra_world_names.iter().enumerate() {
             let mut one = cfg.clone();
@@ -302,25 +330,6 @@ impl StepOutcome {
     }
 }
 
-/// A reward function failed during a step: where, with the params it was given. The env
-/// that returned it must not be stepped again (its episode is in an undefined state).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error(
-    "reward function failed on {track} (env {env}, episode {episode}, step {step}):\n{reason}\nparams: {params_json}"
-)]
-pub struct RewardFailure {
-    pub env: usize,
-    pub track: String,
-    /// Episodes this env finished before this one (0: its first).
-    pub episode: u64,
-    /// `params["steps"]` of the failing call.
-    pub step: u64,
-    /// The params dict the function was called with, as JSON.
-    pub params_json: String,
-    /// The function's own error (a Python traceback, a wrong return value, a timeout).
-    pub reason: String,
-}
-
 /// One environment. Build many from one [`EnvShared`].
 pub struct RacerEnv {
     shared: Arc<EnvShared>,
@@ -343,6 +352,7 @@ pub struct RacerEnv {
     still_count: u32,
     sim_time: f64,
     episode_return: f64,
+    last_reward: f64,
     last_model_point: Vec2,
     episode_index: u64,
     /// The car's pose and progress before the last step (where a race re-places it).
@@ -388,6 +398,7 @@ impl RacerEnv {
             still_count: 0,
             sim_time: 0.0,
             episode_return: 0.0,
+            last_reward: 0.0,
             last_model_point: Vec2::ZERO,
             episode_index: 0,
             before_step: (Pose::default(), 0.0),
@@ -469,6 +480,11 @@ impl RacerEnv {
         self.command
     }
     /// Sum of this episode's rewards so far.
+    /// The reward of the last step (in full precision; the vector batch holds it as f32).
+    pub fn last_reward(&self) -> f64 {
+        self.last_reward
+    }
+
     pub fn episode_return(&self) -> f64 {
         self.episode_return
     }
@@ -539,7 +555,7 @@ impl RacerEnv {
 
     /// The first half of [`RacerEnv::step`]: moves the car and the world, updates the
     /// params and the status, writes the observation. [`RacerEnv::score`] must follow before
-    /// the next `advance`. [`crate::vec_env::VecEnv`] runs this half on its worker threads
+    /// the next `advance`. `VecEnv` runs this half on its worker threads
     /// and the reward calls after it on one thread, so a Python reward takes the GIL once per
     /// env from one thread instead of contending for it from every worker.
     pub fn advance(&mut self, command: Command, obs_f32: &mut [f32], obs_u8: &mut [u8]) {
@@ -625,6 +641,7 @@ impl RacerEnv {
             })
             .map_err(|e| self.failure(e))?;
         self.episode_return += reward;
+        self.last_reward = reward;
         if self.status.is_done() {
             self.finish_episode();
         }

@@ -20,6 +20,13 @@
 //! - [`episode`]: episode statuses and terminated/truncated.
 //! - [`randomization`]: per-episode domain randomisation (`[randomization]`; off by default).
 //! - [`vector`]: the vectorised environment interface learners consume.
+//! - [`vec_env`]: N racer envs stepped in parallel ([`VecEnv`]).
+//! - [`scenario`]: the race types (their names once) and how a config becomes a training,
+//!   an evaluation or a race env ([`EvalProtocol`]).
+//! - [`episodes`]: the one episode runner ([`run_episodes`]) and the [`Driver`] and
+//!   [`Observer`] it takes.
+//!
+//! Most users need only the names re-exported here.
 pub mod action;
 pub mod camera;
 pub mod car;
@@ -27,14 +34,24 @@ pub mod config;
 pub mod driver;
 pub mod env;
 pub mod episode;
+pub mod episodes;
+pub mod error;
 pub mod geometry;
 pub mod lidar;
 pub mod objects;
 pub mod params;
 pub mod randomization;
 pub mod reward;
+pub mod scenario;
 pub mod scene;
 pub mod trace;
 pub mod track;
 pub mod vec_env;
 pub mod vector;
+
+pub use config::EnvConfig;
+pub use env::{EnvBuildError, EnvShared, RacerEnv};
+pub use episodes::{run_episodes, AtEpisodeEnd, Driver, EpisodePlan, Observer, RunError};
+pub use scenario::{EvalProtocol, RaceType, Venue};
+pub use vec_env::VecEnv;
+pub use vector::{ActionSpec, Actions, EnvError, EpisodeSummary, ObsBatch, ObsSpec, StepBatch, VectorEnv};

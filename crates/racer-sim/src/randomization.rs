@@ -31,7 +31,7 @@
 //! of the configured ranges, not a fresh draw per episode.
 
 use crate::camera::{CameraConfig, FloorColours};
-use crate::config::ConfigError;
+use crate::error::ConfigError;
 use rand::Rng;
 use rand::SeedableRng;
 use rand_distr::StandardNormal;
@@ -293,12 +293,12 @@ fn up_to(rng: &mut impl Rng, max: f64) -> f64 {
     }
 }
 
-/// What [`crate::env::RacerEnv::reset`] drew for the current episode; the neutral values
+/// What `RacerEnv::reset` drew for the current episode; the neutral values
 /// (index 0, scale 1, offset 0, factor 1, the `[car]` lags) for keys that are off.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EpisodeRandomization {
     /// The pre-built camera rig this episode sees through
-    /// ([`crate::env::RacerEnv::camera_config`] gives its pose).
+    /// (`RacerEnv::camera_config` gives its pose).
     pub camera_rig: usize,
     /// The pre-built floor (road width and paint) this episode drives on.
     pub floor: usize,

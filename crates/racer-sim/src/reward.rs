@@ -17,7 +17,7 @@
 
 use crate::episode::EpisodeStatus;
 use crate::params::RewardParams;
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 
 /// What a reward function sees each step.
 #[derive(Debug, Clone, Copy)]
@@ -58,26 +58,42 @@ impl RewardError {
 }
 
 /// Builds one [`RewardFn`] per env from a loaded reward definition (a compiled Python file,
-/// a Python callable). Shared by all envs of a [`crate::env::EnvShared`].
+/// a Python callable). Shared by all envs of one environment configuration.
 pub trait RewardFactory: Send + Sync {
     /// A fresh per-env instance.
     fn make(&self) -> Box<dyn RewardFn>;
 }
 
 /// Loads reward functions that are not built in: `reward_function` names a file (a path
-/// ending in `.py`). The `racer` program registers the embedded-Python provider at start-up;
-/// racer-sim itself has no Python.
+/// ending in `.py`). racer-sim has no Python: whoever builds an env passes the provider in
+/// (`EnvShared::with_provider`), as a physics engine takes its hooks; the `racer` program and
+/// the Python package pass racer-python's embedded-Python one.
 pub trait RewardProvider: Send + Sync {
-    /// Loads `cfg.reward_function`; the error says why it cannot be used (syntax error, no
-    /// `reward_function` in the file, ...).
-    fn load(&self, cfg: &crate::config::EnvConfig) -> Result<Arc<dyn RewardFactory>, RewardError>;
+    /// Loads the reward file `file`, each call limited to `time_limit`; the error says why it
+    /// cannot be used (syntax error, no `reward_function` in the file, ...).
+    fn load(
+        &self,
+        file: &std::path::Path,
+        time_limit: std::time::Duration,
+    ) -> Result<Arc<dyn RewardFactory>, RewardError>;
 }
 
-static PROVIDER: OnceLock<Box<dyn RewardProvider>> = OnceLock::new();
+/// The provider of a program without Python: built-in rewards only, a reward file is an
+/// error that says so.
+pub struct BuiltInRewards;
 
-/// Registers the provider for reward files; the first registration wins (one per process).
-pub fn set_reward_provider(provider: Box<dyn RewardProvider>) {
-    let _ = PROVIDER.set(provider);
+impl RewardProvider for BuiltInRewards {
+    fn load(
+        &self,
+        file: &std::path::Path,
+        _time_limit: std::time::Duration,
+    ) -> Result<Arc<dyn RewardFactory>, RewardError> {
+        Err(RewardError::new(format!(
+            "{:?} is a reward file, and this program has no Python reward support \
+             (the `racer` program and the Python package have it)",
+            file.display().to_string()
+        )))
+    }
 }
 
 /// Names accepted by [`make_reward_fn`].
@@ -107,24 +123,42 @@ impl RewardFactory for BuiltIn {
     }
 }
 
-/// The factory for `cfg.reward_function`: a built-in name, or a file loaded by the
-/// registered [`RewardProvider`].
-pub fn reward_factory(cfg: &crate::config::EnvConfig) -> Result<Arc<dyn RewardFactory>, RewardError> {
-    let name = cfg.reward_function.as_str();
+/// The factory for a config's `reward_function` (`name`): a built-in name, or a file that
+/// `provider` loads with calls limited to `time_limit`.
+pub fn reward_factory(
+    name: &str,
+    time_limit: std::time::Duration,
+    provider: &dyn RewardProvider,
+) -> Result<Arc<dyn RewardFactory>, RewardError> {
     if let Some(builtin) = REWARD_FUNCTIONS.iter().find(|n| **n == name) {
         return Ok(Arc::new(BuiltIn(builtin)));
     }
-    match PROVIDER.get() {
-        Some(p) if is_reward_file(name) => p.load(cfg),
-        Some(_) => Err(RewardError::new(format!(
+    if !is_reward_file(name) {
+        return Err(RewardError::new(format!(
             "{name:?} is neither a built-in reward ({}) nor a Python file (*.py)",
             REWARD_FUNCTIONS.join(", ")
-        ))),
-        None => Err(RewardError::new(format!(
-            "{name:?} is a reward file, and this program has no Python reward support \
-             (the `racer` program and the Python package have it)"
-        ))),
+        )));
     }
+    provider.load(std::path::Path::new(name), time_limit)
+}
+
+/// A reward function failed during a step: where, with the params it was given. The env
+/// that returned it must not be stepped again (its episode is in an undefined state).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "reward function failed on {track} (env {env}, episode {episode}, step {step}):\n{reason}\nparams: {params_json}"
+)]
+pub struct RewardFailure {
+    pub env: usize,
+    pub track: String,
+    /// Episodes this env finished before this one (0: its first).
+    pub episode: u64,
+    /// `params["steps"]` of the failing call.
+    pub step: u64,
+    /// The params dict the function was called with, as JSON.
+    pub params_json: String,
+    /// The function's own error (a Python traceback, a wrong return value, a timeout).
+    pub reason: String,
 }
 
 /// The lower clamp of the dense shaping (paper §2.1).

@@ -24,6 +24,9 @@ pub struct VecEnv {
     pool: Option<rayon::ThreadPool>,
     threads: usize,
     autoreset: bool,
+    /// `running[i]`: env i is stepped. Only auto-reset off clears it (an ended episode holds
+    /// its final state); a reset sets it again.
+    running: Vec<bool>,
 }
 
 impl VecEnv {
@@ -31,8 +34,20 @@ impl VecEnv {
     /// (`None`: one per core, at most one per env).
     /// With `extra_world_names`, the envs split over the tracks
     /// ([`EnvConfig::extra_world_names`]).
+    /// Built-in rewards only; a reward file needs [`VecEnv::with_provider`].
     pub fn new(cfg: &EnvConfig, num_envs: usize, seed: u64, threads: Option<usize>) -> Result<Self, EnvBuildError> {
-        let tracks = EnvShared::new_per_track(cfg)?;
+        Self::with_provider(cfg, &crate::reward::BuiltInRewards, num_envs, seed, threads)
+    }
+
+    /// Like [`VecEnv::new`], with reward files loaded by `rewards`.
+    pub fn with_provider(
+        cfg: &EnvConfig,
+        rewards: &dyn crate::reward::RewardProvider,
+        num_envs: usize,
+        seed: u64,
+        threads: Option<usize>,
+    ) -> Result<Self, EnvBuildError> {
+        let tracks = EnvShared::new_per_track(cfg, rewards)?;
         Ok(Self::from_track_set(tracks, num_envs, seed, threads))
     }
 
@@ -69,6 +84,7 @@ impl VecEnv {
             action_spec: shared.action_space().spec(),
             batch: StepBatch::new(&spec, num_envs),
             commands: vec![Command::default(); num_envs],
+            running: vec![true; num_envs],
             envs,
             shared,
             pool,
@@ -88,17 +104,24 @@ impl VecEnv {
     pub fn threads(&self) -> usize {
         self.threads
     }
-    /// Same-step auto-reset (the default): an env whose episode ended is reset in the same
-    /// step, its last observation kept in `final_obs`. Off, the env keeps its final state
-    /// (and params) until [`VecEnv::reset_env`]; stepping it before that starts from it.
-    pub fn set_autoreset(&mut self, on: bool) {
-        self.autoreset = on;
+    /// Whether env `i` is stepped: false once its episode ended with auto-reset off, until
+    /// it is reset or resumed.
+    pub fn is_running(&self, i: usize) -> bool {
+        self.running[i]
+    }
+
+    /// Steps env `i` again without a reset: a league race's next lap or a re-placed car
+    /// (`RacerEnv::race_next_lap`, `RacerEnv::race_reset`; the caller keeps the observation
+    /// `race_reset` writes: the batch's row is rewritten by the next step).
+    pub fn resume_env(&mut self, i: usize) {
+        self.running[i] = true;
     }
 
     /// Starts a new episode in env `i` only; with `seed`, reseeds its RNG from `(seed, i)`
     /// and rewinds it to its first start (so a seed always gives the same episode).
     pub fn reset_env(&mut self, i: usize, seed: Option<u64>) {
         let (fl, ul) = (self.batch.obs.f32_len, self.batch.obs.u8_len);
+        self.running[i] = true;
         let env = &mut self.envs[i];
         if let Some(seed) = seed {
             env.seed(seed);
@@ -132,7 +155,8 @@ impl VecEnv {
     fn decode(&mut self, actions: Actions<'_>) -> Result<(), EnvError> {
         check_action_batch(&self.action_spec, &actions, self.envs.len())?;
         let space = self.shared.action_space();
-        for i in 0..self.envs.len() {
+        // A held env's row is not read: whatever a driver put there is ignored.
+        for i in (0..self.envs.len()).filter(|&i| self.running[i]) {
             self.commands[i] = space.decode_row(&actions, i).map_err(|e| EnvError::InvalidAction {
                 env: i,
                 reason: e.to_string(),
@@ -152,6 +176,7 @@ impl VecEnv {
         let b = &mut self.batch;
         let work = Work {
             envs: &mut self.envs,
+            running: &self.running,
             commands: &self.commands,
             obs_f32: &mut b.obs.f32_data,
             obs_u8: &mut b.obs.u8_data,
@@ -170,6 +195,11 @@ impl VecEnv {
         }
         b.finished.clear();
         for (k, env) in self.envs.iter_mut().enumerate() {
+            if !self.running[k] {
+                // Held at the end of its episode: nothing happened to it.
+                b.rewards[k] = 0.0;
+                continue;
+            }
             let out = env.score().map_err(|f| EnvError::Reward(Box::new(f)))?;
             b.rewards[k] = out.reward as f32;
             b.terminated[k] = out.terminated();
@@ -190,6 +220,8 @@ impl VecEnv {
                 b.final_obs.u8_data[k * ul..(k + 1) * ul].copy_from_slice(ou);
                 if self.autoreset {
                     env.reset(of, ou);
+                } else {
+                    self.running[k] = false;
                 }
             }
         }
@@ -200,6 +232,7 @@ impl VecEnv {
 /// A contiguous group of envs and their observation rows.
 struct Work<'a> {
     envs: &'a mut [RacerEnv],
+    running: &'a [bool],
     commands: &'a [Command],
     obs_f32: &'a mut [f32],
     obs_u8: &'a mut [u8],
@@ -209,18 +242,21 @@ impl<'a> Work<'a> {
     /// Splits off the first `k` envs.
     fn split(self, k: usize, fl: usize, ul: usize) -> (Work<'a>, Work<'a>) {
         let (e0, e1) = self.envs.split_at_mut(k);
+        let (r0, r1) = self.running.split_at(k);
         let (c0, c1) = self.commands.split_at(k);
         let (of0, of1) = self.obs_f32.split_at_mut(k * fl);
         let (ou0, ou1) = self.obs_u8.split_at_mut(k * ul);
         (
             Work {
                 envs: e0,
+                running: r0,
                 commands: c0,
                 obs_f32: of0,
                 obs_u8: ou0,
             },
             Work {
                 envs: e1,
+                running: r1,
                 commands: c1,
                 obs_f32: of1,
                 obs_u8: ou1,
@@ -230,6 +266,9 @@ impl<'a> Work<'a> {
 
     fn advance(self, fl: usize, ul: usize) {
         for (k, env) in self.envs.iter_mut().enumerate() {
+            if !self.running[k] {
+                continue;
+            }
             env.advance(
                 self.commands[k],
                 &mut self.obs_f32[k * fl..(k + 1) * fl],
@@ -263,11 +302,20 @@ impl VectorEnv for VecEnv {
         self.batch.terminated.fill(false);
         self.batch.truncated.fill(false);
         self.batch.finished.clear();
+        self.running.fill(true);
         &self.batch.obs
     }
     fn step(&mut self, actions: Actions<'_>) -> Result<&StepBatch, EnvError> {
         self.decode(actions)?;
         self.run_step()?;
         Ok(&self.batch)
+    }
+    /// Same-step auto-reset (the default): an env whose episode ended is reset in the same
+    /// step, its last observation kept in `final_obs`. Off, the env holds its final state
+    /// (and params, for inspection) and is not stepped until [`VecEnv::reset_env`] or
+    /// [`VecEnv::resume_env`]; its batch rows keep the step it ended in, with reward 0.
+    fn set_autoreset(&mut self, on: bool) -> bool {
+        self.autoreset = on;
+        true
     }
 }

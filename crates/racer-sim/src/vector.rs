@@ -234,6 +234,13 @@ impl ObsBatch {
     pub fn u8_row_mut(&mut self, i: usize) -> &mut [u8] {
         &mut self.u8_data[i * self.u8_len..(i + 1) * self.u8_len]
     }
+    /// Row `i` of both buffers at once (to write a whole observation).
+    pub fn rows_mut(&mut self, i: usize) -> (&mut [f32], &mut [u8]) {
+        (
+            &mut self.f32_data[i * self.f32_len..(i + 1) * self.f32_len],
+            &mut self.u8_data[i * self.u8_len..(i + 1) * self.u8_len],
+        )
+    }
     /// Copies row `j` of `other` into row `i` of `self`.
     pub fn copy_row_from(&mut self, i: usize, other: &ObsBatch, j: usize) {
         self.f32_row_mut(i).copy_from_slice(other.f32_row(j));
@@ -304,7 +311,7 @@ pub enum EnvError {
     /// A user reward function failed (the exception: the env's state is undefined, and it
     /// must not be stepped again).
     #[error(transparent)]
-    Reward(#[from] Box<crate::env::RewardFailure>),
+    Reward(#[from] Box<crate::reward::RewardFailure>),
 }
 
 /// What one batched step returns. All vectors have `num_envs` entries.
@@ -347,6 +354,37 @@ pub trait VectorEnv {
     fn reset(&mut self, seed: u64) -> &ObsBatch;
     /// Advances every env by one step.
     fn step(&mut self, actions: Actions<'_>) -> Result<&StepBatch, EnvError>;
+    /// Turns same-step auto-reset on (the default) or off. Off, an env whose episode ended
+    /// holds its final state and is not stepped again until the next [`VectorEnv::reset`]:
+    /// its rows keep the step it ended in, its reward 0, and it reports no more episodes.
+    /// Returns false for an env that always auto-resets (the setting is then ignored).
+    fn set_autoreset(&mut self, _on: bool) -> bool {
+        false
+    }
+}
+
+/// Whether a network trained on `trained` (observation, action) can act in an env with
+/// `now`: `Err` says which sensor, size or action space differs. Every place a checkpoint
+/// meets an env uses this (training, resume, warm start, eval, video, the pipeline).
+pub fn check_spaces_fit(trained: (&ObsSpec, &ActionSpec), now: (&ObsSpec, &ActionSpec)) -> Result<(), String> {
+    if let Some(d) = trained.0.layout_difference(now.0) {
+        return Err(d);
+    }
+    if trained.1 != now.1 {
+        return Err(format!(
+            "the action space differs: {} in training, {} in the env",
+            describe_action(trained.1),
+            describe_action(now.1)
+        ));
+    }
+    Ok(())
+}
+
+fn describe_action(a: &ActionSpec) -> String {
+    match a {
+        ActionSpec::Discrete { n } => format!("{n} discrete actions"),
+        ActionSpec::Continuous { low, high } => format!("continuous, low {low:?}, high {high:?}"),
+    }
 }
 
 /// Checks the shape and kind of an action batch against a spec.

@@ -2,10 +2,11 @@
 //! directions at 0.6 and 2 m/s, avoid obstacles by changing lanes, and crashes must be
 //! reported as crashes.
 
-use racer_sim::config::{EnvConfig, RaceType, Sensor};
+use racer_sim::config::{EnvConfig, Sensor};
 use racer_sim::driver::PurePursuit;
 use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::episode::EpisodeStatus;
+use racer_sim::scenario::RaceType;
 
 const TRACKS: [&str; 3] = ["reInvent2019_wide", "reInvent2019_track", "Vegas_track"];
 

@@ -9,8 +9,9 @@
 
 use proptest::prelude::*;
 use proptest::test_runner::TestCaseError;
-use racer_sim::config::{EnvConfig, RaceType};
+use racer_sim::config::EnvConfig;
 use racer_sim::env::{EnvShared, RacerEnv};
+use racer_sim::scenario::RaceType;
 use racer_sim::track::{LoadOptions, Track, MAX_COORDINATE};
 use racer_sim::vector::Actions;
 use std::time::{Duration, Instant};

@@ -3,10 +3,11 @@
 //! after the penalty; a crash → 1 m behind the object, in the other lane.
 
 use racer_sim::action::Command;
-use racer_sim::config::{EnvConfig, RaceType, Sensor};
+use racer_sim::config::{EnvConfig, Sensor};
 use racer_sim::driver::PurePursuit;
 use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::episode::EpisodeStatus;
+use racer_sim::scenario::RaceType;
 
 fn race_config(race: RaceType) -> EnvConfig {
     let mut cfg = EnvConfig {

@@ -3,9 +3,10 @@
 //! same seed gives the same randomised episodes; bad values are errors naming the key.
 
 use racer_sim::car::CarModel;
-use racer_sim::config::{EnvConfig, RaceType, RandomizationConfig, Sensor};
+use racer_sim::config::{EnvConfig, RandomizationConfig, Sensor};
 use racer_sim::driver::PurePursuit;
 use racer_sim::env::{EnvShared, RacerEnv};
+use racer_sim::scenario::RaceType;
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::{Actions, VectorEnv};
 use rand::{Rng, SeedableRng};

@@ -1,8 +1,9 @@
 //! The vectorised environment: determinism across thread counts, auto-reset with final
 //! observations, the observation layout, and bad actions.
 
-use racer_sim::config::{EnvConfig, RaceType};
+use racer_sim::config::EnvConfig;
 use racer_sim::env::EnvShared;
+use racer_sim::scenario::RaceType;
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::{Actions, EnvError, VectorEnv};
 use rand::{Rng, SeedableRng};

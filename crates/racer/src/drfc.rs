@@ -199,13 +199,16 @@ pub fn import(dir: &Path, name: &str, iterations: u64) -> anyhow::Result<DrfcImp
                     "{file}: {k} = {v} (PPO explores by sampling its categorical or Gaussian policy)"
                 )),
                 "stack_size" => {
-                    if v.as_f64() != Some(1.0) {
+                    let n = count()?;
+                    if n > racer_rl::policy::MAX_FRAME_STACK {
                         bail!(
-                            "{}: `stack_size` = {v}: racer has no frame stacking yet; expected 1",
-                            hp_path.display()
+                            "{}: `stack_size` = {v}: expected 1 ..= {} frames",
+                            hp_path.display(),
+                            racer_rl::policy::MAX_FRAME_STACK
                         );
                     }
-                    ignored.push(format!("{file}: {k} = {v} (one frame, as racer)"));
+                    exp.policy.frame_stack = n;
+                    mapped.push(format!("{file}: stack_size = {v} → policy.frame_stack"));
                 }
                 "term_cond_avg_score" | "term_cond_max_episodes" => ignored.push(format!(
                     "{file}: {k} = {v} (racer stops after `iterations`; set it with --iterations)"

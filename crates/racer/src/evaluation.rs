@@ -21,33 +21,18 @@ use crate::results::{EpisodeResult, Estimate, EvalCell, EvalResults};
 use crate::stats::{bootstrap_mean, consecutive_completions, RESAMPLES};
 use anyhow::Context;
 use racer_rl::checkpoint::LoadedPolicy;
-use racer_rl::ppo::{act, ActBuffers};
-use racer_sim::config::{EnvConfig, RaceType};
-use racer_sim::env::{EnvShared, RacerEnv};
+use racer_rl::eval::PolicyDriver;
+use racer_sim::config::EnvConfig;
+use racer_sim::env::EnvShared;
 use racer_sim::episode::EpisodeStatus;
-use racer_sim::vector::ObsBatch;
-use rand::SeedableRng;
-use rand_pcg::Pcg64;
-use rayon::prelude::*;
+use racer_sim::episodes::{run_episodes, AtEpisodeEnd, EpisodePlan, Observer, ObserverError};
+use racer_sim::scenario::{evaluation_config, evaluation_env, EvalProtocol, RaceType, Venue};
+use racer_sim::vec_env::VecEnv;
+use racer_sim::vector::{EpisodeSummary, ObsBatch};
 use std::path::{Path, PathBuf};
 
 /// The three tracks of the project.
-pub const TRACKS: [&str; 3] = ["reInvent2019_wide", "reInvent2019_track", "Vegas_track"];
-
-/// Step cap of an evaluation episode.
-pub const MAX_EVAL_STEPS: u64 = 100_000;
-
-/// Default seed of obstacle/bot placement in evaluations.
-pub const DEFAULT_EVAL_SEED: u64 = 2_000_000;
-
-/// `time_trial`, `object_avoidance` or `head_to_bot`.
-pub fn race_name(r: RaceType) -> &'static str {
-    match r {
-        RaceType::TimeTrial => "time_trial",
-        RaceType::ObjectAvoidance => "object_avoidance",
-        RaceType::HeadToBot => "head_to_bot",
-    }
-}
+pub use racer_sim::scenario::PAPER_TRACKS as TRACKS;
 
 /// A trained agent ready to evaluate: its network and the env settings it was trained with.
 pub struct Agent {
@@ -58,25 +43,35 @@ pub struct Agent {
     pub env: EnvConfig,
 }
 
-/// An agent trained with `agent_env` on `track` and `race`, as evaluations and races drive
-/// it: its sensors, car, actions and randomisation; one track, forward, from the start
-/// line, fixed start and direction ([`EnvConfig::for_evaluation`]).
-pub fn agent_on_track(agent_env: &EnvConfig, track: &str, race: RaceType) -> EnvConfig {
-    let mut cfg = agent_env.clone().with_race_type(race).for_evaluation();
-    cfg.world_name = track.to_string();
-    cfg.reverse_dir = false;
-    cfg.start_position = 0.0;
-    cfg
+/// Turns each counted episode of an evaluation into an [`EpisodeResult`], read off the env
+/// that holds its final state.
+struct EpisodeResults<F: FnMut(&EpisodeResult)> {
+    /// (env index, its episode).
+    results: Vec<(usize, EpisodeResult)>,
+    on_episode: F,
 }
 
-/// The env of one evaluation cell (see the module docs): [`agent_on_track`] with env k of
-/// N starting at k/N of the lap.
-pub fn scenario_env(agent_env: &EnvConfig, track: &str, race: RaceType, max_steps: u64) -> EnvConfig {
-    let mut cfg = agent_on_track(agent_env, track, race);
-    // Spreads env k's start to k/N of the lap (RacerEnv::new); each env runs one episode.
-    cfg.change_start_position = true;
-    cfg.max_steps = max_steps.clamp(1, MAX_EVAL_STEPS);
-    cfg
+impl<F: FnMut(&EpisodeResult)> Observer<VecEnv> for EpisodeResults<F> {
+    fn on_episode_end(
+        &mut self,
+        env: &mut VecEnv,
+        summary: &EpisodeSummary,
+        _obs: &mut ObsBatch,
+    ) -> Result<AtEpisodeEnd, ObserverError> {
+        let env = &env.envs()[summary.env_index];
+        let completed = env.status() == EpisodeStatus::LapComplete;
+        let r = EpisodeResult {
+            progress: env.params().progress,
+            lap_time: completed.then(|| env.sim_time()),
+            completed,
+            status: env.status().as_str().to_string(),
+            steps: summary.length,
+            episode_return: summary.episode_return,
+        };
+        (self.on_episode)(&r);
+        self.results.push((summary.env_index, r));
+        Ok(AtEpisodeEnd::Count)
+    }
 }
 
 impl Agent {
@@ -94,88 +89,35 @@ impl Agent {
         })
     }
 
-    /// The env of one evaluation cell (see [`scenario_env`]).
-    pub fn scenario_env(&self, track: &str, race: RaceType, max_steps: u64) -> EnvConfig {
-        scenario_env(&self.env, track, race, max_steps)
+    /// Builds the env of `cfg` and checks that this agent's network can drive it.
+    pub fn env_for(&self, cfg: &EnvConfig, what: &str) -> anyhow::Result<std::sync::Arc<EnvShared>> {
+        let shared = EnvShared::with_provider(cfg, racer_python::PYTHON_REWARDS)
+            .with_context(|| format!("building the {what} env on {}", cfg.world_name))?;
+        check_agent_fits(&self.checkpoint, &self.policy, &shared)?;
+        Ok(shared)
     }
 
-    /// Runs `episodes` evaluation episodes of one scenario; `on_episode` is called as each ends.
-    pub fn run_episodes(
+    /// Runs one evaluation of `protocol` at `venue` (racer-sim's scenario layer and episode
+    /// runner); `on_episode` is called as each episode ends. Results are in env order, env k
+    /// starting at k/N of the lap: the order the project criterion reads them in.
+    pub fn evaluate(
         &self,
-        cfg: &EnvConfig,
-        episodes: usize,
-        seed: u64,
-        mut on_episode: impl FnMut(&EpisodeResult),
+        venue: &Venue<'_>,
+        protocol: &EvalProtocol,
+        on_episode: impl FnMut(&EpisodeResult),
     ) -> anyhow::Result<Vec<EpisodeResult>> {
-        let shared =
-            EnvShared::new(cfg).with_context(|| format!("building the evaluation env on {}", cfg.world_name))?;
-        check_agent_fits(&self.checkpoint, &self.policy, &shared)?;
-        let n = episodes.max(1);
-        let spec = shared.obs_spec().clone();
-        let mut envs: Vec<RacerEnv> = (0..n).map(|k| RacerEnv::new(shared.clone(), seed, k, n)).collect();
-        let mut bufs: Vec<(Vec<f32>, Vec<u8>)> = (0..n)
-            .map(|_| (vec![0.0; spec.f32_len], vec![0; spec.u8_len]))
-            .collect();
-        let mut obs = ObsBatch::zeros(&spec, n);
-        for (k, (env, (f, u))) in envs.iter_mut().zip(bufs.iter_mut()).enumerate() {
-            env.reset(f, u);
-            obs.f32_row_mut(k).copy_from_slice(f);
-            obs.u8_row_mut(k).copy_from_slice(u);
-        }
-        let mut results: Vec<Option<EpisodeResult>> = vec![None; n];
-        let policy = &self.policy.policy;
-        let kind = policy.action_kind();
-        let mut rng = Pcg64::seed_from_u64(seed);
-        let mut buf = ActBuffers::default();
-        let mut commands = vec![racer_sim::action::Command::default(); n];
-        while results.iter().any(Option::is_none) {
-            act(policy, &obs, self.policy.device, true, &mut rng, &mut buf);
-            for k in 0..n {
-                if results[k].is_some() {
-                    continue;
-                }
-                commands[k] = envs[k]
-                    .decode(&buf.actions(kind), k)
-                    .map_err(|e| anyhow::anyhow!("evaluation env {k}: {e}"))?;
-            }
-            let finished: Vec<Option<EpisodeResult>> = envs
-                .par_iter_mut()
-                .zip(bufs.par_iter_mut())
-                .zip(results.par_iter())
-                .zip(commands.par_iter())
-                .map(|(((env, (f, u)), done), cmd)| {
-                    if done.is_some() {
-                        return Ok(None);
-                    }
-                    let out = env.step(*cmd, f, u)?;
-                    Ok(out.status.is_done().then(|| {
-                        let p = env.params();
-                        let completed = out.status == EpisodeStatus::LapComplete;
-                        EpisodeResult {
-                            progress: p.progress,
-                            lap_time: completed.then(|| env.sim_time()),
-                            completed,
-                            status: out.status.as_str().to_string(),
-                            steps: p.steps as u64,
-                            episode_return: env.episode_return(),
-                        }
-                    }))
-                })
-                .collect::<Result<_, racer_sim::env::RewardFailure>>()?;
-            for (k, f) in finished.into_iter().enumerate() {
-                if let Some(r) = f {
-                    on_episode(&r);
-                    results[k] = Some(r);
-                }
-            }
-            for k in 0..n {
-                if results[k].is_none() {
-                    obs.f32_row_mut(k).copy_from_slice(&bufs[k].0);
-                    obs.u8_row_mut(k).copy_from_slice(&bufs[k].1);
-                }
-            }
-        }
-        Ok(results.into_iter().flatten().collect())
+        let cfg = evaluation_config(&self.env, venue, protocol);
+        let mut env = evaluation_env(self.env_for(&cfg, "evaluation")?, protocol, None);
+        let mut driver = PolicyDriver::new(&self.policy.policy, self.policy.device, true, protocol.seed);
+        let mut observer = EpisodeResults {
+            results: Vec::with_capacity(protocol.episodes),
+            on_episode,
+        };
+        let plan = EpisodePlan::new(protocol.episodes.max(1), protocol.seed);
+        run_episodes(&mut env, &mut driver, &plan, &mut observer)?;
+        let mut results = observer.results;
+        results.sort_by_key(|(k, _)| *k);
+        Ok(results.into_iter().map(|(_, r)| r).collect())
     }
 }
 
@@ -222,7 +164,7 @@ pub fn agent_env_config(checkpoint: &Path, config: Option<&Path>) -> anyhow::Res
 /// The one check between a checkpoint's network and an env it is about to drive (eval, the
 /// pipeline's final evaluation, video): the error names the sensor or size that differs.
 pub fn check_agent_fits(checkpoint: &Path, policy: &LoadedPolicy, env: &EnvShared) -> anyhow::Result<()> {
-    racer_rl::checkpoint::check_env_fits(
+    racer_sim::vector::check_spaces_fit(
         (policy.observation_spec(), policy.action_spec()),
         (env.obs_spec(), &env.action_space().spec()),
     )
@@ -256,7 +198,7 @@ pub fn make_cell(
     };
     EvalCell {
         agent: agent.to_string(),
-        scenario: race_name(scenario).to_string(),
+        scenario: scenario.name().to_string(),
         track: track.to_string(),
         native,
         completion_rate: bootstrap_mean(&flags, RESAMPLES, seed).unwrap_or(zero),
@@ -267,28 +209,12 @@ pub fn make_cell(
     }
 }
 
-fn fmt_est(e: &Estimate, scale: f64, digits: usize) -> String {
-    format!(
-        "{:.d$} [{:.d$}, {:.d$}]",
-        e.mean * scale,
-        e.lo * scale,
-        e.hi * scale,
-        d = digits
-    )
-}
-
+/// A cell's Compl. / Prog. / Lap columns (Table 6's formats), or dashes.
 fn cell_columns(c: Option<&EvalCell>) -> [String; 3] {
+    use crate::tables::{fmt_completion_marked, fmt_lap, fmt_progress};
     match c {
         None => ["—".into(), "—".into(), "—".into()],
-        Some(c) => [
-            format!(
-                "{}{}",
-                fmt_est(&c.completion_rate, 1.0, 2),
-                if c.criterion_met { " ✓" } else { "" }
-            ),
-            fmt_est(&c.progress, 1.0, 1),
-            c.lap_time.as_ref().map_or("n/a".into(), |l| fmt_est(l, 1.0, 2)),
-        ],
+        Some(c) => [fmt_completion_marked(c), fmt_progress(c), fmt_lap(c)],
     }
 }
 
@@ -310,25 +236,7 @@ pub fn markdown(r: &EvalResults) -> String {
          completed episodes (simulated s). Brackets: bootstrap 95 % CI. ✓ = project criterion met \
          (5 consecutive episodes at 100 %). “—”: not evaluated; “n/a”: no completed lap.\n\n"
     ));
-    s.push_str("| Agent | Time-Trial Compl. | TT Prog. (%) | TT Lap (s) | Object-Avoidance Compl. | OA Prog. (%) | OA Lap (s) | Head-to-Bot Compl. | H2B Prog. (%) | H2B Lap (s) |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
-    for a in &agents {
-        let mut row = format!("| `{a}` ");
-        for scen in ["time_trial", "object_avoidance", "head_to_bot"] {
-            let mine: Vec<&EvalCell> = r.cells.iter().filter(|c| c.agent == *a && c.scenario == scen).collect();
-            let pick = mine
-                .iter()
-                .find(|c| c.native)
-                .or_else(|| mine.iter().find(|c| c.track == TRACKS[0]))
-                .or(mine.first())
-                .copied();
-            for col in cell_columns(pick) {
-                row.push_str(&format!("| {col} "));
-            }
-        }
-        row.push_str("|\n");
-        s.push_str(&row);
-    }
+    s.push_str(&crate::tables::render_table6(r));
     let tt_agents: Vec<&str> = agents
         .iter()
         .copied()
@@ -441,20 +349,6 @@ fn time_trial_cell<'a>(r: &'a EvalResults, agent: &str, track: &str) -> Option<&
         .find(|c| c.agent == agent && c.scenario == "time_trial" && c.track == track)
 }
 
-/// Checks a set of evaluation tracks before any is driven (a set takes minutes): each
-/// listed once, each a built-in track or a waypoint file that loads. `label(i, track)`
-/// names entry i in the error (the manifest key, or the command-line flag).
-pub fn check_tracks(tracks: &[String], label: impl Fn(usize, &str) -> String) -> anyhow::Result<()> {
-    for (i, t) in tracks.iter().enumerate() {
-        if tracks[..i].contains(t) {
-            anyhow::bail!("{} is listed twice: expected each track once", label(i, t));
-        }
-        racer_sim::track::Track::resolve(t, Default::default())
-            .map_err(|e| anyhow::anyhow!("{}: {e} (`racer tracks` lists the built-in ones)", label(i, t)))?;
-    }
-    Ok(())
-}
-
 /// Writes `dir/results.json` and `dir/results.md`.
 pub fn write_results(dir: &Path, r: &EvalResults) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -481,23 +375,21 @@ pub fn episode_bar(total: u64, prefix: String) -> indicatif::ProgressBar {
     pb
 }
 
-/// Evaluates one cell with a progress bar; returns the cell.
+/// Evaluates one cell (`protocol` on `track` with `race`) with a progress bar; returns the
+/// cell.
 pub fn eval_cell(
     agent: &Agent,
     race: RaceType,
     track: &str,
     native: bool,
-    episodes: usize,
-    seed: u64,
-    max_steps: u64,
+    protocol: &EvalProtocol,
 ) -> anyhow::Result<EvalCell> {
-    let cfg = agent.scenario_env(track, race, max_steps);
     let pb = episode_bar(
-        episodes as u64,
-        format!("eval {} {} {}", agent.name, race_name(race), track),
+        protocol.episodes as u64,
+        format!("eval {} {} {}", agent.name, race, track),
     );
     let (mut done, mut completed, mut prog) = (0usize, 0usize, 0.0f64);
-    let eps = agent.run_episodes(&cfg, episodes, seed, |e| {
+    let eps = agent.evaluate(&Venue::Track { track, race }, protocol, |e| {
         done += 1;
         completed += e.completed as usize;
         prog += e.progress;
@@ -505,7 +397,7 @@ pub fn eval_cell(
         pb.inc(1);
     })?;
     pb.finish_and_clear();
-    let cell = make_cell(&agent.name, race, track, native, eps, seed);
+    let cell = make_cell(&agent.name, race, track, native, eps, protocol.seed);
     let line = format!(
         "eval {:<10} {:<16} {:<18} compl {:.2} prog {:.1}% lap {}{}",
         cell.agent,

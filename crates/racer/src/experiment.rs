@@ -40,8 +40,9 @@
 
 use anyhow::{anyhow, bail, Context};
 use racer_rl::{DeviceChoice, PolicyConfig, PpoConfig};
-use racer_sim::config::{ConfigError, EnvConfig, RaceType};
+use racer_sim::config::{ConfigError, EnvConfig};
 use racer_sim::env::EnvShared;
+use racer_sim::scenario::RaceType;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -385,7 +386,7 @@ impl Experiment {
                 ),
             ));
         }
-        EnvShared::new_per_track(&self.env).map_err(|e| {
+        EnvShared::new_per_track(&self.env, racer_python::PYTHON_REWARDS).map_err(|e| {
             if let racer_sim::env::EnvBuildError::Reward(r) = &e {
                 return err("env.reward_function", format!("= {:?}: {r}", self.env.reward_function));
             }
@@ -505,7 +506,10 @@ impl Manifest {
             Some(v) => bail!("{file}: `race_checkpoints` = {v}: expected true or false"),
         };
         let final_eval_tracks = match top.get("final_eval_tracks") {
-            None => crate::evaluation::TRACKS.iter().map(|t| t.to_string()).collect(),
+            None => racer_sim::scenario::PAPER_TRACKS
+                .iter()
+                .map(|t| t.to_string())
+                .collect(),
             Some(toml::Value::Array(a)) if !a.is_empty() => {
                 let mut tracks: Vec<String> = Vec::new();
                 for (i, v) in a.iter().enumerate() {
@@ -514,7 +518,7 @@ impl Manifest {
                     };
                     tracks.push(t.to_string());
                 }
-                crate::evaluation::check_tracks(&tracks, |i, t| format!("{file}: `final_eval_tracks[{i}]` = {t:?}"))?;
+                check_tracks(&tracks, |i, t| format!("{file}: `final_eval_tracks[{i}]` = {t:?}"))?;
                 tracks
             }
             Some(v) => bail!("{file}: `final_eval_tracks` = {v}: expected a non-empty list of track names"),
@@ -665,6 +669,20 @@ impl Manifest {
     }
 }
 
+/// Checks a set of evaluation tracks before any is driven (a set takes minutes): each
+/// listed once, each a built-in track or a waypoint file that loads. `label(i, track)`
+/// names entry i in the error (the manifest key, or the command-line flag).
+pub fn check_tracks(tracks: &[String], label: impl Fn(usize, &str) -> String) -> anyhow::Result<()> {
+    for (i, t) in tracks.iter().enumerate() {
+        if tracks[..i].contains(t) {
+            anyhow::bail!("{} is listed twice: expected each track once", label(i, t));
+        }
+        racer_sim::track::Track::resolve(t, Default::default())
+            .map_err(|e| anyhow::anyhow!("{}: {e} (`racer tracks` lists the built-in ones)", label(i, t)))?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -780,7 +798,6 @@ ppo.learning_rate = 1e-3
         // The manifests the project ships parse, and each resolved experiment round-trips
         // (ablation_part2.toml starts from a trained checkpoint, so it needs a run first).
         // fast.toml's reward is a Python file, as the program checks it.
-        racer_python::install();
         for name in [
             "paper",
             "quick",
@@ -855,7 +872,12 @@ ppo.learning_rate = 1e-3
         assert!(cells.len() > 4 * 20, "{}", cells.len());
         for c in cells {
             let e = m.get(&c.agent).unwrap();
-            let mut env = crate::evaluation::scenario_env(&e.env, &c.track, c.race, 10);
+            let venue = racer_sim::scenario::Venue::Track {
+                track: &c.track,
+                race: c.race,
+            };
+            let protocol = racer_sim::scenario::EvalProtocol::final_eval(20, 0, 10);
+            let mut env = racer_sim::scenario::evaluation_config(&e.env, &venue, &protocol);
             // The sensors, car and randomisation are what is checked, not the Python reward.
             env.reward_function = "time_trial".into();
             racer_sim::env::EnvShared::new(&env).unwrap_or_else(|err| panic!("{} on {}: {err}", c.agent, c.track));
@@ -871,10 +893,9 @@ ppo.learning_rate = 1e-3
         // An untrained gen_dr (the paper's network, as generalization.toml builds it)
         // stands in for the trained one the manifest starts from. (Its manifest's fast
         // agents train on a Python reward, checked when it is read.)
-        racer_python::install();
         let gen = Manifest::from_file(&root.join("generalization.toml")).unwrap();
         let trainer = |e: &Experiment| {
-            let shared = racer_sim::env::EnvShared::new(&e.env).unwrap();
+            let shared = racer_sim::env::EnvShared::with_provider(&e.env, racer_python::PYTHON_REWARDS).unwrap();
             let cfg = TrainerConfig {
                 ppo: e.ppo.clone(),
                 policy: e.policy.clone(),
@@ -948,7 +969,6 @@ ppo.learning_rate = 1e-3
         let key = format!("init_from = {trained:?}");
         assert!(text.contains(&key), "{name} has no {key}");
         let text = text.replace(&key, &format!("init_from = {:?}", ckpt.display().to_string()));
-        racer_python::install();
         let m = Manifest::from_str(&text, &file.display().to_string()).unwrap();
         let _ = std::fs::remove_dir_all(dir);
         m
@@ -1004,7 +1024,6 @@ ppo.learning_rate = 1e-3
     fn recommended_toml_is_the_paper_pipeline_with_only_its_documented_changes() {
         // README's paper-vs-recommended table credits every difference to one of these
         // changes; a further, unlisted difference fails here.
-        racer_python::install();
         let paper = shipped_manifest("paper.toml");
         let rec = shipped_manifest("recommended.toml");
         assert_eq!(rec.final_eval_episodes, paper.final_eval_episodes);
@@ -1096,7 +1115,7 @@ ppo.learning_rate = 1e-3
         let m = manifest(&with("[[experiment]]\nname = \"a\"\n")).unwrap();
         assert_eq!(
             m.final_eval_tracks,
-            crate::evaluation::TRACKS.map(String::from).to_vec()
+            racer_sim::scenario::PAPER_TRACKS.map(String::from).to_vec()
         );
         let text = |top: &str, exp: &str| {
             format!("out_dir = \"o\"\n{top}\n[[experiment]]\nname = \"a\"\niterations = 2\nenv.sensor = [\"LIDAR\"]\n{exp}\n")

@@ -11,6 +11,7 @@ mod progress;
 mod results;
 mod run_lock;
 mod stats;
+mod tables;
 mod training;
 
 use clap::{Parser, Subcommand};
@@ -69,8 +70,6 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    // `reward_function = "file.py"` in any config loads through the embedded interpreter.
-    racer_python::install();
     let result = match cli.command {
         Command::Drive(a) => commands::drive::run(a),
         Command::Probe(a) => commands::probe::run(a),

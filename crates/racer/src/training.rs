@@ -29,16 +29,11 @@ use anyhow::{bail, Context};
 use racer_rl::run::{run, EnvFactory, RunOptions};
 use racer_rl::{MetricsLogger, Trainer, TrainerConfig};
 use racer_sim::env::EnvShared;
+use racer_sim::scenario::{evaluation_config, evaluation_env, EvalProtocol, Venue};
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::VectorEnv;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-
-/// Seed offset of the training-time evaluation env.
-pub const EVAL_SEED_OFFSET: u64 = 1_000_000;
-
-/// Step cap of a training-time evaluation episode.
-pub const TRAIN_EVAL_MAX_STEPS: u64 = 5_000;
 
 /// Drops metric rows with `time/iterations > iteration` from `progress.csv` and
 /// `progress.jsonl`, and events after `global_step` from the TensorBoard files; returns the
@@ -160,10 +155,44 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         racer_rl::files::remove_temporaries(d)?;
     }
     let latest = racer_rl::checkpoint::latest_in(&ckdir)?;
+    let trainer_config = TrainerConfig {
+        ppo: exp.ppo.clone(),
+        policy: exp.policy.clone(),
+        seed: exp.seed,
+        device: exp.device,
+    };
     if resume && done_path.is_file() {
-        let text = std::fs::read_to_string(&done_path).with_context(|| format!("reading {}", done_path.display()))?;
-        println!("{}: already done ({})", exp.name, done_path.display());
-        return Ok(PathBuf::from(text.trim()));
+        // A finished stage is done unless the config now asks for more iterations; a
+        // config that differs otherwise is refused as for any resume.
+        let trained = match &latest {
+            Some(ck) => Some(racer_rl::checkpoint::read_meta(ck)?),
+            None => None,
+        };
+        if let (Some(ck), Some(meta)) = (&latest, &trained) {
+            let differences = racer_rl::checkpoint::config_differences(&meta.config, &trainer_config)?;
+            if !differences.is_empty() {
+                return Err(racer_rl::RlError::ResumeMismatch {
+                    path: ck.clone(),
+                    differences,
+                }
+                .into());
+            }
+        }
+        match trained {
+            Some(meta) if meta.iteration < exp.iterations => {
+                println!(
+                    "{}: done at iteration {}; continuing to {} (iterations raised)",
+                    exp.name, meta.iteration, exp.iterations
+                );
+                std::fs::remove_file(&done_path).with_context(|| format!("removing {}", done_path.display()))?;
+            }
+            _ => {
+                let text =
+                    std::fs::read_to_string(&done_path).with_context(|| format!("reading {}", done_path.display()))?;
+                println!("{}: already done ({})", exp.name, done_path.display());
+                return Ok(PathBuf::from(text.trim()));
+            }
+        }
     }
     if !resume && latest.is_some() {
         bail!(
@@ -181,7 +210,6 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         resolved.env.reward_function = STAGE_REWARD_FILE.into();
         exp.env.reward_function = dir.join(STAGE_REWARD_FILE).display().to_string();
     }
-    write_atomic(&dir.join("config.toml"), resolved.to_toml()?.as_bytes())?;
     let exp = &exp;
     let mut model_metadata = exp.model_metadata();
     if let Some(sha256) = &reward_sha256 {
@@ -189,25 +217,33 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
     }
 
     // One per training track (`env.extra_world_names`); the first is `world_name`'s.
-    let tracks = EnvShared::new_per_track(&exp.env).with_context(|| format!("building the env of `{}`", exp.name))?;
+    let tracks = EnvShared::new_per_track(&exp.env, racer_python::PYTHON_REWARDS)
+        .with_context(|| format!("building the env of `{}`", exp.name))?;
     let shared = Arc::clone(&tracks[0]);
+    let eval_protocol = EvalProtocol::training_time(&exp.env, exp.seed, exp.eval_episodes);
     let eval_shared = if exp.eval_episodes > 0 {
-        let mut cfg = exp.env.clone().for_evaluation();
-        cfg.change_start_position = true; // env k starts at k/N of the lap
-        cfg.start_position = 0.0;
-        // A deterministic untrained policy can circle on the track without ever being
-        // reversed or immobilised: cap training-time evaluation episodes (~5 slow laps).
-        cfg.max_steps = cfg.max_steps.min(TRAIN_EVAL_MAX_STEPS);
-        Some(EnvShared::new(&cfg)?)
+        let cfg = evaluation_config(&exp.env, &Venue::AsTrained, &eval_protocol);
+        // The training env's reward function, not a second load (compile) of its file.
+        Some(EnvShared::with_reward(&cfg, tracks[0].reward())?)
     } else {
         None
     };
-    let eval_seed = exp.seed.wrapping_add(EVAL_SEED_OFFSET);
+    let eval_seed = eval_protocol.seed;
 
     let mut wall0 = 0.0;
     let mut trainer = match (&latest, resume) {
         (Some(ck), true) => {
-            let t = Trainer::resume(ck).with_context(|| format!("resuming from {}", ck.display()))?;
+            // The config as it is now must be the one the run trained with (bar iterations
+            // and device), or the resume is refused before anything is rewritten.
+            let before = racer_rl::checkpoint::read_meta(ck)?.config.ppo.total_iterations;
+            let t =
+                Trainer::resume_as(ck, &trainer_config).with_context(|| format!("resuming from {}", ck.display()))?;
+            if before != trainer_config.ppo.total_iterations && trainer_config.ppo.anneal_lr {
+                println!(
+                    "{}: iterations {} → {}: the learning rate now anneals to 0 at iteration {}",
+                    exp.name, before, trainer_config.ppo.total_iterations, trainer_config.ppo.total_iterations
+                );
+            }
             wall0 = truncate_logs(dir, t.iteration(), t.global_step())?;
             println!(
                 "{}: resuming from {} (iteration {}, {} steps)",
@@ -219,12 +255,7 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
             t
         }
         _ => {
-            let cfg = TrainerConfig {
-                ppo: exp.ppo.clone(),
-                policy: exp.policy.clone(),
-                seed: exp.seed,
-                device: exp.device,
-            };
+            let cfg = trainer_config.clone();
             // A fresh start forgets rows of an attempt killed before its first checkpoint.
             truncate_logs(dir, 0, 0)?;
             let spec = shared.obs_spec().clone();
@@ -254,6 +285,7 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
             t
         }
     };
+    write_atomic(&dir.join("config.toml"), resolved.to_toml()?.as_bytes())?;
     let mut logger = MetricsLogger::create(dir)?;
     let total = exp.iterations;
     let pb = indicatif::ProgressBar::new(total);
@@ -282,16 +314,8 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
             exp.threads,
         ))
     };
-    let mut make_eval_env = eval_shared.map(|es| {
-        move || -> Box<dyn VectorEnv> {
-            Box::new(VecEnv::from_shared(
-                es.clone(),
-                exp.eval_episodes,
-                eval_seed,
-                exp.threads,
-            ))
-        }
-    });
+    let mut make_eval_env = eval_shared
+        .map(|es| move || -> Box<dyn VectorEnv> { Box::new(evaluation_env(es.clone(), &eval_protocol, exp.threads)) });
     // The newest checkpoint on disk: the resumed one, the warm start's iter_000000, or none.
     let mut last_ck = racer_rl::checkpoint::latest_in(&ckdir)?;
     let mut last_eval: Option<f64> = None;

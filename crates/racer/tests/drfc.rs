@@ -20,6 +20,20 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
+/// A writable copy of the time-trial example folder, to edit one key at a time.
+fn time_trial_copy(name: &str) -> PathBuf {
+    let d = tmp(name);
+    for f in [
+        "model_metadata.json",
+        "hyperparameters.json",
+        "reward_function.py",
+        "run.env",
+    ] {
+        std::fs::copy(example("time_trial").join(f), d.join(f)).unwrap();
+    }
+    d
+}
+
 fn import(dir: &Path) -> (toml::Table, String) {
     let o = racer(&["import-drfc", dir.to_str().unwrap(), "--iterations", "7"]);
     assert!(o.status.success(), "{}", text(&o));
@@ -58,6 +72,19 @@ fn the_example_folders_import_with_every_key_accounted_for() {
             "{key} not listed:\n{s}"
         );
     }
+
+    // A frame stack (DRfC's `stack_size`) is the policy's `frame_stack`.
+    let d = time_trial_copy("stack");
+    let hp = std::fs::read_to_string(d.join("hyperparameters.json")).unwrap();
+    assert!(hp.contains("\"stack_size\": 1"), "{hp}");
+    std::fs::write(
+        d.join("hyperparameters.json"),
+        hp.replace("\"stack_size\": 1", "\"stack_size\": 3"),
+    )
+    .unwrap();
+    let (t, s) = import(&d);
+    assert_eq!(t["policy"]["frame_stack"].as_integer(), Some(3), "{s}");
+    assert!(s.contains("stack_size = 3 → policy.frame_stack"), "{s}");
 
     let (t, s) = import(&example("time_trial"));
     let env = t["env"].as_table().unwrap();
@@ -103,15 +130,7 @@ fn a_drfc_folder_trains_and_evaluates_unchanged() {
 
 #[test]
 fn what_racer_cannot_honour_is_refused_with_file_and_line() {
-    let d = tmp("bad");
-    for f in [
-        "model_metadata.json",
-        "hyperparameters.json",
-        "reward_function.py",
-        "run.env",
-    ] {
-        std::fs::copy(example("time_trial").join(f), d.join(f)).unwrap();
-    }
+    let d = time_trial_copy("bad");
     let dir = d.to_str().unwrap();
     // (file, text to replace, its replacement, what the error must say): one edit at a time.
     let cases = [
@@ -136,8 +155,14 @@ fn what_racer_cannot_honour_is_refused_with_file_and_line() {
         (
             "hyperparameters.json",
             "\"stack_size\": 1",
-            "\"stack_size\": 3",
-            "`stack_size` = 3: racer has no frame stacking yet",
+            "\"stack_size\": 17",
+            "`stack_size` = 17: expected 1 ..= 16 frames",
+        ),
+        (
+            "hyperparameters.json",
+            "\"stack_size\": 1",
+            "\"stack_size\": 2.5",
+            "`stack_size` = 2.5: expected a whole number ≥ 1",
         ),
     ];
     for (file, from, to, want) in cases {

@@ -360,3 +360,60 @@ fn two_pipelines_on_one_out_dir_do_not_both_run() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn a_resume_with_other_hyperparameters_is_refused_by_name_and_more_iterations_are_taken() {
+    let d = tmp("resume-config");
+    let out = d.join("run");
+    let exp = experiment(&d, 2, "");
+    let o = train(&exp, &out, false);
+    assert!(o.status.success(), "{}", text(&o));
+    let config_before = std::fs::read_to_string(out.join("config.toml")).unwrap();
+
+    // A changed learning rate: refused before anything is rewritten, naming the key.
+    let text_with = |extra: &str| {
+        std::fs::read_to_string(&exp)
+            .unwrap()
+            .replace("epochs = 1\n", &format!("epochs = 1\n{extra}\n"))
+    };
+    std::fs::write(&exp, text_with("learning_rate = 0.0001")).unwrap();
+    let o = train(&exp, &out, true);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let t = text(&o);
+    assert!(
+        t.contains("ppo.learning_rate: 0.0003 in the checkpoint, 0.0001 now"),
+        "{t}"
+    );
+    assert_eq!(std::fs::read_to_string(out.join("config.toml")).unwrap(), config_before);
+
+    // More iterations with an annealed learning rate: the schedule ends at the new end, so
+    // iteration 3 of 4 trains at 3e-4 · (1 − 2/4), not at 0 (the checkpoint's old end).
+    let annealed = |iterations: u64| {
+        let p = experiment(&d, iterations, "");
+        let t = std::fs::read_to_string(&p)
+            .unwrap()
+            .replace("epochs = 1\n", "epochs = 1\nanneal_lr = true\n");
+        std::fs::write(&p, t).unwrap();
+        p
+    };
+    let _ = std::fs::remove_dir_all(&out);
+    let o = train(&annealed(2), &out, false);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = train(&annealed(4), &out, true);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("the learning rate now anneals to 0 at iteration 4"),
+        "{}",
+        text(&o)
+    );
+    let csv = std::fs::read_to_string(out.join("progress.csv")).unwrap();
+    let mut rows = csv.lines();
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "train/learning_rate").unwrap();
+    let lrs: Vec<f64> = rows.map(|r| r.split(',').nth(col).unwrap().parse().unwrap()).collect();
+    assert_eq!(lrs.len(), 4, "{csv}");
+    assert!(
+        (lrs[2] - 1.5e-4).abs() < 1e-9 && (lrs[3] - 0.75e-4).abs() < 1e-9,
+        "{lrs:?}"
+    );
+}

@@ -2,8 +2,9 @@
 
 use anyhow::Context;
 use racer_python::PythonReward;
-use racer_sim::config::{EnvConfig, RaceType, Sensor};
+use racer_sim::config::{EnvConfig, Sensor};
 use racer_sim::env::EnvShared;
+use racer_sim::scenario::RaceType;
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::{Actions, VectorEnv};
 use rand::{Rng, SeedableRng};
@@ -149,7 +150,7 @@ pub fn run(args: BenchSimArgs) -> anyhow::Result<()> {
 
 fn measure(s: &Scenario, seconds: f64) -> anyhow::Result<f64> {
     let shared = match s.python_reward {
-        None => EnvShared::new(&s.cfg)?,
+        None => EnvShared::with_provider(&s.cfg, racer_python::PYTHON_REWARDS)?,
         Some((source, label)) => {
             let limit = std::time::Duration::from_secs_f64(s.cfg.reward_time_limit);
             EnvShared::with_reward(&s.cfg, PythonReward::from_source(source, label, limit)?)?

@@ -2,10 +2,9 @@
 //! `--frames-sheet N`, a sheet of N episodes' first camera frames (to see what
 //! `[randomization]` does to them).
 
-use super::{load_env_config, parse_race_type};
+use super::load_env_config;
 use crate::pictures::{camera_rgb, write_camera_png, write_rgb_png, write_topdown_png};
 use anyhow::Context;
-use racer_sim::config::RaceType;
 use racer_sim::driver::PurePursuit;
 use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::trace::{TraceRow, SIM_TRACE_HEADER};
@@ -14,15 +13,10 @@ use std::path::PathBuf;
 
 #[derive(clap::Args)]
 pub struct DriveArgs {
-    /// Track: a built-in WORLD_NAME or a path to a .npy/.csv waypoint file.
-    #[arg(long, default_value = "reInvent2019_wide")]
-    track: String,
-    /// Drive the reversed (clockwise) direction.
-    #[arg(long)]
-    reverse: bool,
-    /// time_trial, object_avoidance or head_to_bot.
-    #[arg(long, default_value = "time_trial", value_parser = parse_race_type)]
-    race_type: RaceType,
+    #[command(flatten)]
+    venue: super::TrackArgs,
+    #[command(flatten)]
+    race: super::RaceTypeArgs,
     /// Commanded speed, m/s.
     #[arg(long, default_value_t = 0.6)]
     speed: f64,
@@ -52,10 +46,11 @@ pub fn run(args: DriveArgs) -> anyhow::Result<()> {
         anyhow::bail!("--max-steps must be at least 1");
     }
     let mut cfg = load_env_config(args.config.as_deref())?;
-    cfg.world_name = args.track.clone();
-    cfg.reverse_dir = args.reverse;
-    let cfg = cfg.with_race_type(args.race_type).for_evaluation();
-    let shared = EnvShared::new(&cfg).with_context(|| format!("building the environment for {}", args.track))?;
+    cfg.world_name = args.venue.track.clone();
+    cfg.reverse_dir = args.venue.reverse;
+    let cfg = cfg.with_race_type(args.race.race_type).for_evaluation();
+    let shared = EnvShared::with_provider(&cfg, racer_python::PYTHON_REWARDS)
+        .with_context(|| format!("building the environment for {}", args.venue.track))?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let mut env = RacerEnv::new(shared.clone(), args.seed, 0, 1);
     let spec = shared.obs_spec().clone();
@@ -154,9 +149,9 @@ pub fn run(args: DriveArgs) -> anyhow::Result<()> {
     match last {
         Some(o) => println!(
             "{} {}{}: {} after {} steps, progress {:.1} %, {} {:.2} s simulated",
-            args.track,
-            if args.reverse { "(reversed) " } else { "" },
-            serde_json::to_value(args.race_type)?.as_str().unwrap_or_default(),
+            args.venue.track,
+            if args.venue.reverse { "(reversed) " } else { "" },
+            args.race.race_type.name(),
             o.status.as_str(),
             p.steps,
             p.progress,

@@ -1,8 +1,8 @@
 //! `racer eval`: one checkpoint on one scenario (the final evaluation's protocol).
 
-use crate::evaluation::{eval_cell, write_results, Agent, DEFAULT_EVAL_SEED, MAX_EVAL_STEPS};
+use crate::evaluation::{eval_cell, write_results};
 use crate::results::EvalResults;
-use racer_sim::config::RaceType;
+use racer_sim::scenario::EvalProtocol;
 use std::path::PathBuf;
 
 /// Evaluates a checkpoint with the final-evaluation protocol: deterministic (argmax)
@@ -20,26 +20,19 @@ pub struct EvalArgs {
     /// cell each in one results file (e.g. a set of held-out tracks).
     #[arg(long, default_value = "reInvent2019_wide", value_delimiter = ',', num_args = 1..)]
     track: Vec<String>,
-    /// time_trial, object_avoidance or head_to_bot.
-    #[arg(long, default_value = "time_trial", value_parser = super::parse_race_type)]
-    race_type: RaceType,
+    #[command(flatten)]
+    race: super::RaceTypeArgs,
     /// Evaluation episodes.
     #[arg(long, default_value_t = 20)]
     episodes: usize,
     /// Seed of obstacle and bot placement.
-    #[arg(long, default_value_t = DEFAULT_EVAL_SEED)]
+    #[arg(long, default_value_t = EvalProtocol::FINAL_SEED)]
     seed: u64,
     /// Step cap per episode (at most 100 000).
-    #[arg(long, default_value_t = MAX_EVAL_STEPS)]
+    #[arg(long, default_value_t = EvalProtocol::MAX_STEPS)]
     max_steps: u64,
-    /// Experiment TOML giving the env (sensors, camera, actions); default: the stage's
-    /// config.toml beside checkpoints/, else the checkpoint's model_metadata.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Domain randomisation at evaluation: `off`, or an env TOML whose `[randomization]`
-    /// table replaces the agent's (e.g. configs/randomization.toml) [default: the agent's].
-    #[arg(long)]
-    randomization: Option<String>,
+    #[command(flatten)]
+    agent_env: super::AgentEnvArgs,
     /// Agent name in the table (default: the stage directory's name).
     #[arg(long)]
     agent: Option<String>,
@@ -52,8 +45,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         anyhow::bail!("--episodes must be at least 1");
     }
-    if args.max_steps == 0 || args.max_steps > MAX_EVAL_STEPS {
-        anyhow::bail!("--max-steps = {}: expected 1 ..= {MAX_EVAL_STEPS}", args.max_steps);
+    if args.max_steps == 0 || args.max_steps > EvalProtocol::MAX_STEPS {
+        anyhow::bail!(
+            "--max-steps = {}: expected 1 ..= {}",
+            args.max_steps,
+            EvalProtocol::MAX_STEPS
+        );
     }
     let name = args.agent.clone().unwrap_or_else(|| {
         args.checkpoint
@@ -64,21 +61,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             .unwrap_or("agent")
             .to_string()
     });
-    let mut agent = Agent::load(&name, &args.checkpoint, args.config.as_deref())?;
-    super::apply_randomization(&mut agent.env, args.randomization.as_deref())?;
-    crate::evaluation::check_tracks(&args.track, |_, t| format!("--track {t:?}"))?;
+    let agent = args.agent_env.load_agent(&name, &args.checkpoint)?;
+    let race_type = args.race.race_type;
+    crate::experiment::check_tracks(&args.track, |_, t| format!("--track {t:?}"))?;
     let mut cells = Vec::with_capacity(args.track.len());
     for track in &args.track {
-        let native = agent.env.race_type() == args.race_type && agent.env.world_name == *track;
-        cells.push(eval_cell(
-            &agent,
-            args.race_type,
-            track,
-            native,
-            args.episodes,
-            args.seed,
-            args.max_steps,
-        )?);
+        let native = agent.env.race_type() == race_type && agent.env.world_name == *track;
+        let protocol = EvalProtocol::final_eval(args.episodes, args.seed, args.max_steps);
+        cells.push(eval_cell(&agent, race_type, track, native, &protocol)?);
     }
     let out = args.out.unwrap_or_else(|| {
         let stem = args

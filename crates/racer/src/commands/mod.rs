@@ -14,7 +14,8 @@ pub mod train;
 pub mod video;
 
 use anyhow::Context;
-use racer_sim::config::{EnvConfig, RaceType};
+use racer_sim::config::EnvConfig;
+use racer_sim::scenario::RaceType;
 use std::path::Path;
 
 /// The environment config a command starts from: a TOML file if given, else the defaults.
@@ -41,6 +42,54 @@ pub fn apply_randomization(env: &mut EnvConfig, arg: Option<&str>) -> anyhow::Re
 /// Parses `--race-type`.
 pub fn parse_race_type(s: &str) -> Result<RaceType, String> {
     s.parse()
+}
+
+/// Where a command drives (`race`, `video`, `drive`, `probe`): one track, one direction.
+#[derive(clap::Args, Debug, Clone)]
+pub struct TrackArgs {
+    /// Track: a built-in WORLD_NAME or a path to a .npy/.csv waypoint file.
+    #[arg(long, default_value = "reInvent2019_wide")]
+    pub track: String,
+    /// Drive the reversed (clockwise) direction (DR_EVAL_REVERSE_DIRECTION).
+    #[arg(long)]
+    pub reverse: bool,
+}
+
+/// The race type a command drives (`eval`, `race`, `video`, `drive`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct RaceTypeArgs {
+    /// time_trial, object_avoidance or head_to_bot (obstacles, bots and the reward).
+    #[arg(long, default_value = "time_trial", value_parser = parse_race_type)]
+    pub race_type: RaceType,
+}
+
+/// The env a checkpoint trained in, and its randomisation now (`eval`, `race`, `video`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct AgentEnvArgs {
+    /// Experiment or environment TOML the agent was trained with [default: the stage's
+    /// config.toml beside checkpoints/, else the checkpoint's model_metadata].
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+    /// Domain randomisation: `off`, or an env TOML whose `[randomization]` table replaces
+    /// the agent's (e.g. configs/randomization.toml) [default: the agent's].
+    #[arg(long)]
+    pub randomization: Option<String>,
+}
+
+impl AgentEnvArgs {
+    /// The agent of `checkpoint`, named `name`, with `--randomization` applied.
+    pub fn load_agent(&self, name: &str, checkpoint: &Path) -> anyhow::Result<crate::evaluation::Agent> {
+        let mut agent = crate::evaluation::Agent::load(name, checkpoint, self.config.as_deref())?;
+        apply_randomization(&mut agent.env, self.randomization.as_deref())?;
+        Ok(agent)
+    }
+
+    /// The env `checkpoint` trained in, with `--randomization` applied.
+    pub fn env_of(&self, checkpoint: &Path) -> anyhow::Result<EnvConfig> {
+        let mut env = crate::evaluation::agent_env_config(checkpoint, self.config.as_deref())?;
+        apply_randomization(&mut env, self.randomization.as_deref())?;
+        Ok(env)
+    }
 }
 
 #[cfg(test)]

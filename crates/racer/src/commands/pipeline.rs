@@ -1,13 +1,13 @@
 //! `racer pipeline`: every stage of a manifest in dependency order, then the final
 //! evaluation (and the report).
 
-use crate::commands::race::{league_table, race, race_env, CheckpointRace, RaceResult, RaceRules};
+use crate::commands::race::{league_table, race, CheckpointRace, RaceResult, RaceRules};
 use crate::evaluation::{eval_cell, write_results, Agent};
 use crate::experiment::{resolve_init_path, Manifest};
 use crate::results::EvalResults;
 use crate::training::train_stage;
 use anyhow::Context;
-use racer_sim::config::RaceType;
+use racer_sim::scenario::{race_config, EvalProtocol, RaceType};
 use std::path::{Path, PathBuf};
 
 /// Runs a manifest into OUT_DIR/<stage>/ in dependency order. Run again after an
@@ -161,15 +161,10 @@ pub fn final_evaluation(m: &Manifest, finals: &[(String, PathBuf)]) -> anyhow::R
             .checkpoints
             .push((name.clone(), agent.checkpoint.display().to_string()));
         for c in cells.iter().filter(|c| &c.agent == name) {
-            results.cells.push(eval_cell(
-                &agent,
-                c.race,
-                &c.track,
-                c.native,
-                m.final_eval_episodes,
-                m.final_eval_seed,
-                m.final_eval_max_steps,
-            )?);
+            let protocol = EvalProtocol::final_eval(m.final_eval_episodes, m.final_eval_seed, m.final_eval_max_steps);
+            results
+                .cells
+                .push(eval_cell(&agent, c.race, &c.track, c.native, &protocol)?);
             racer_rl::fault::kill_point("final_evaluation");
         }
     }
@@ -194,8 +189,7 @@ pub fn race_rules(m: &Manifest) -> RaceRules {
 fn race_stage(m: &Manifest, name: &str, ck: &Path, dir: &Path) -> anyhow::Result<Option<RaceResult>> {
     let Some(e) = m.get(name) else { return Ok(None) };
     let agent = Agent::load(name, ck, None)?;
-    let mut cfg = race_env(&agent.env, &e.env.world_name, e.env.race_type(), false);
-    cfg.max_steps = 1_000_000;
+    let cfg = race_config(&agent.env, &e.env.world_name, e.env.race_type(), false);
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let r = race(&agent, &cfg, &race_rules(m), m.final_eval_seed, dir, false)
         .with_context(|| format!("league race of `{name}` ({})", ck.display()))?;

@@ -9,23 +9,20 @@ use std::io::{BufRead, Write};
 
 #[derive(clap::Args)]
 pub struct ProbeArgs {
-    /// Track: a built-in WORLD_NAME or a path to a .npy/.csv waypoint file.
-    #[arg(long, default_value = "reInvent2019_wide")]
-    track: String,
-    /// Drive the track in the reversed (clockwise) direction.
-    #[arg(long)]
-    reverse: bool,
+    #[command(flatten)]
+    venue: super::TrackArgs,
 }
 
 pub fn run(args: ProbeArgs) -> anyhow::Result<()> {
     let cfg = EnvConfig {
-        world_name: args.track.clone(),
-        reverse_dir: args.reverse,
+        world_name: args.venue.track.clone(),
+        reverse_dir: args.venue.reverse,
         sensor: vec![Sensor::Lidar],
         ..EnvConfig::default()
     }
     .for_evaluation();
-    let shared = EnvShared::new(&cfg).with_context(|| format!("loading track {}", args.track))?;
+    let shared = EnvShared::with_provider(&cfg, racer_python::PYTHON_REWARDS)
+        .with_context(|| format!("loading track {}", args.venue.track))?;
     let mut env = RacerEnv::new(shared, 0, 0, 1);
     let stdin = std::io::stdin();
     let stdout = std::io::stdout();

@@ -5,17 +5,17 @@
 //! on. The result is the total time (penalties included), each lap's time, the resets and
 //! the penalty seconds; the sim trace and an optional GIF show the race.
 
-use super::parse_race_type;
 use super::video::{shot, write_gif, GifOptions, Shot};
-use crate::evaluation::{check_agent_fits, write_atomic, Agent};
+use crate::evaluation::{write_atomic, Agent};
 use anyhow::{bail, Context};
-use racer_rl::ppo::{act, ActBuffers};
-use racer_sim::config::{EnvConfig, RaceType};
-use racer_sim::env::{EnvShared, RacerEnv};
+use racer_rl::eval::PolicyDriver;
+use racer_sim::config::EnvConfig;
 use racer_sim::episode::EpisodeStatus;
+use racer_sim::episodes::{run_episodes, AtEpisodeEnd, EpisodePlan, Observer, ObserverError};
+use racer_sim::scenario::race_config;
 use racer_sim::trace::{TraceRow, SIM_TRACE_HEADER};
-use racer_sim::vector::{ObsBatch, ObsDtype};
-use rand::SeedableRng;
+use racer_sim::vec_env::VecEnv;
+use racer_sim::vector::{EpisodeSummary, ObsBatch, ObsDtype};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -26,15 +26,10 @@ pub struct RaceArgs {
     /// after the other on the same track and object placement, ranked in one league table.
     #[arg(required = true, num_args = 1..)]
     checkpoints: Vec<PathBuf>,
-    /// Track: a built-in WORLD_NAME or a path to a .npy/.csv waypoint file.
-    #[arg(long, default_value = "reInvent2019_wide")]
-    track: String,
-    /// Drive the reversed (clockwise) direction (DR_EVAL_REVERSE_DIRECTION).
-    #[arg(long)]
-    reverse: bool,
-    /// time_trial, object_avoidance or head_to_bot.
-    #[arg(long, default_value = "time_trial", value_parser = parse_race_type)]
-    race_type: RaceType,
+    #[command(flatten)]
+    venue: super::TrackArgs,
+    #[command(flatten)]
+    race: super::RaceTypeArgs,
     /// Laps to drive (DR_EVAL_NUMBER_OF_TRIALS with DR_EVAL_IS_CONTINUOUS).
     #[arg(long, default_value_t = 3)]
     laps: u32,
@@ -50,14 +45,8 @@ pub struct RaceArgs {
     /// The race ends unfinished after this many seconds of race time.
     #[arg(long, default_value_t = 600.0)]
     max_seconds: f64,
-    /// Experiment or environment TOML the agent was trained with [default: the stage's
-    /// config.toml beside checkpoints/, else the checkpoint's model_metadata].
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Domain randomisation at evaluation: `off`, or an env TOML whose `[randomization]`
-    /// table replaces the agent's (e.g. configs/randomization.toml) [default: the agent's].
-    #[arg(long)]
-    randomization: Option<String>,
+    #[command(flatten)]
+    agent_env: super::AgentEnvArgs,
     /// Seed for obstacle and bot placement.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -186,10 +175,8 @@ pub fn run(args: RaceArgs) -> anyhow::Result<()> {
             name = format!("{name} ({})", k + 1);
         }
         names.push(name.clone());
-        let mut agent = Agent::load(&name, ck, args.config.as_deref())?;
-        super::apply_randomization(&mut agent.env, args.randomization.as_deref())?;
-        let mut env = race_env(&agent.env, &args.track, args.race_type, args.reverse);
-        env.max_steps = 1_000_000; // the race's own limits apply
+        let agent = args.agent_env.load_agent(&name, ck)?;
+        let env = race_config(&agent.env, &args.venue.track, args.race.race_type, args.venue.reverse);
         let dir = if several {
             out.join(name.replace(['/', ' ', '(', ')'], "_"))
         } else {
@@ -237,16 +224,122 @@ pub fn agent_name(checkpoint: &Path) -> String {
         .unwrap_or_else(|| "agent".into())
 }
 
-/// The race's env: the agent's sensors and actions on `track`, fixed start at the line,
-/// fixed direction (DeepRacer evaluations start every race at the start line).
-pub fn race_env(agent_env: &EnvConfig, track: &str, race: RaceType, reverse: bool) -> EnvConfig {
-    let mut cfg = crate::evaluation::agent_on_track(agent_env, track, race);
-    cfg.reverse_dir = reverse;
-    cfg
+/// The rules of a league race as an observer of the episode runner: a lap or a reset
+/// continues the one episode the race is, the trace and the GIF's frames are written as it
+/// goes, and the race's limits stop the run.
+struct RaceRun<'a> {
+    rules: &'a RaceRules,
+    trace: std::io::BufWriter<std::fs::File>,
+    gif: bool,
+    trail: Vec<racer_sim::geometry::Vec2>,
+    shots: Vec<Shot>,
+    lap_times: Vec<f64>,
+    resets: Resets,
+    penalty_seconds: f64,
+    lap_start: f64,
+    steps: u64,
+    finished: bool,
+    /// The penalty the step just taken earned (a reset follows it).
+    pause: f64,
+    stop: bool,
 }
 
-/// Drives one race (deterministic policy); writes `out/sim-trace.csv` and, with `gif`,
-/// `out/race.gif`.
+impl Observer<VecEnv> for RaceRun<'_> {
+    fn on_step(&mut self, venv: &VecEnv) -> Result<(), ObserverError> {
+        let env = &venv.envs()[0];
+        let status = env.status();
+        self.steps += 1;
+        self.pause = 0.0;
+        match status {
+            EpisodeStatus::LapComplete => {
+                self.lap_times.push(env.sim_time() - self.lap_start);
+                self.lap_start = env.sim_time();
+                self.finished = self.lap_times.len() as u32 >= self.rules.laps;
+            }
+            EpisodeStatus::OffTrack | EpisodeStatus::Reversed | EpisodeStatus::Immobilized | EpisodeStatus::Crashed => {
+                match status {
+                    EpisodeStatus::OffTrack => self.resets.off_track += 1,
+                    EpisodeStatus::Reversed => self.resets.reversed += 1,
+                    EpisodeStatus::Immobilized => self.resets.immobilized += 1,
+                    _ => self.resets.crashed += 1,
+                }
+                self.pause = if status == EpisodeStatus::Crashed {
+                    self.rules.collision_penalty
+                } else {
+                    self.rules.off_track_penalty
+                };
+                self.penalty_seconds += self.pause;
+            }
+            _ => {}
+        }
+        let p = env.params();
+        TraceRow {
+            episode: 0,
+            steps: self.steps,
+            x: p.x,
+            y: p.y,
+            yaw: p.heading,
+            steer: p.steering_angle,
+            throttle: p.speed,
+            action: -1,
+            reward: env.last_reward(),
+            done: self.finished,
+            all_wheels_on_track: p.all_wheels_on_track,
+            progress: p.progress,
+            closest_waypoint: p.closest_waypoints[1],
+            track_len: p.track_length,
+            tstamp: env.sim_time(),
+            episode_status: status.as_str(),
+            pause_duration: self.pause,
+        }
+        .write(&mut self.trace)?;
+        if self.gif {
+            let text = format!(
+                "lap {}/{}   {:.1} s   resets {}   {}",
+                (self.lap_times.len() as u32 + 1).min(self.rules.laps),
+                self.rules.laps,
+                env.sim_time(),
+                self.resets.total(),
+                status.as_str()
+            );
+            self.shots.push(shot(env, &venv.batch().obs, &mut self.trail, text));
+        }
+        self.stop = self.finished
+            || self.resets.total() > self.rules.max_resets
+            || env.sim_time() + self.pause >= self.rules.max_seconds;
+        Ok(())
+    }
+
+    fn on_episode_end(
+        &mut self,
+        venv: &mut VecEnv,
+        _summary: &EpisodeSummary,
+        obs: &mut ObsBatch,
+    ) -> Result<AtEpisodeEnd, ObserverError> {
+        if self.stop {
+            return Ok(AtEpisodeEnd::Count);
+        }
+        let env = &mut venv.envs_mut()[0];
+        if self.pause > 0.0 {
+            let (f, u) = obs.rows_mut(0);
+            env.race_reset(self.pause, f, u);
+        } else if env.status() == EpisodeStatus::LapComplete {
+            env.race_next_lap();
+        } else {
+            // The episode's own step cap, far beyond the race's time limit.
+            return Ok(AtEpisodeEnd::Count);
+        }
+        venv.resume_env(0);
+        Ok(AtEpisodeEnd::Continue)
+    }
+
+    fn should_stop(&self) -> bool {
+        self.stop
+    }
+}
+
+/// Drives one race (deterministic policy) in a [`race_config`] env; writes
+/// `out/sim-trace.csv` and, with `gif`, `out/race.gif`.
 pub fn race(
     agent: &Agent,
     cfg: &EnvConfig,
@@ -255,111 +348,44 @@ pub fn race(
     out: &Path,
     gif: bool,
 ) -> anyhow::Result<RaceResult> {
-    let shared = EnvShared::new(cfg).with_context(|| format!("building the race env on {}", cfg.world_name))?;
-    check_agent_fits(&agent.checkpoint, &agent.policy, &shared)?;
+    let shared = agent.env_for(cfg, "race")?;
     let spec = shared.obs_spec().clone();
-    let policy = &agent.policy.policy;
-    let kind = policy.action_kind();
-    let mut env = RacerEnv::new(shared.clone(), seed, 0, 1);
-    let mut obs = ObsBatch::zeros(&spec, 1);
-    env.reset(&mut obs.f32_data, &mut obs.u8_data);
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-    let mut buf = ActBuffers::default();
+    let mut env = VecEnv::from_shared(shared, 1, seed, Some(1));
+    let mut driver = PolicyDriver::new(&agent.policy.policy, agent.policy.device, true, seed);
 
     let trace_path = out.join("sim-trace.csv");
     let mut trace = std::io::BufWriter::new(
         std::fs::File::create(&trace_path).with_context(|| format!("creating {}", trace_path.display()))?,
     );
     writeln!(trace, "{SIM_TRACE_HEADER}")?;
-    let (mut trail, mut shots): (Vec<_>, Vec<Shot>) = (Vec::new(), Vec::new());
-    let mut lap_times = Vec::new();
-    let mut resets = Resets::default();
-    let (mut penalty_seconds, mut lap_start, mut steps) = (0.0, 0.0, 0u64);
-    let mut finished = false;
-    loop {
-        act(policy, &obs, agent.policy.device, true, &mut rng, &mut buf);
-        let cmd = env
-            .decode(&buf.actions(kind), 0)
-            .with_context(|| format!("decoding the action of {}", agent.checkpoint.display()))?;
-        let step = env.step(cmd, &mut obs.f32_data, &mut obs.u8_data)?;
-        steps += 1;
-        let status = step.status;
-        let mut pause = 0.0;
-        match status {
-            EpisodeStatus::LapComplete => {
-                lap_times.push(env.sim_time() - lap_start);
-                lap_start = env.sim_time();
-                if lap_times.len() as u32 >= rules.laps {
-                    finished = true;
-                } else {
-                    env.race_next_lap();
-                }
-            }
-            EpisodeStatus::OffTrack | EpisodeStatus::Reversed | EpisodeStatus::Immobilized | EpisodeStatus::Crashed => {
-                match status {
-                    EpisodeStatus::OffTrack => resets.off_track += 1,
-                    EpisodeStatus::Reversed => resets.reversed += 1,
-                    EpisodeStatus::Immobilized => resets.immobilized += 1,
-                    _ => resets.crashed += 1,
-                }
-                pause = if status == EpisodeStatus::Crashed {
-                    rules.collision_penalty
-                } else {
-                    rules.off_track_penalty
-                };
-                penalty_seconds += pause;
-            }
-            _ => {}
-        }
-        let p = env.params();
-        TraceRow {
-            episode: 0,
-            steps,
-            x: p.x,
-            y: p.y,
-            yaw: p.heading,
-            steer: p.steering_angle,
-            throttle: p.speed,
-            action: -1,
-            reward: step.reward,
-            done: finished,
-            all_wheels_on_track: p.all_wheels_on_track,
-            progress: p.progress,
-            closest_waypoint: p.closest_waypoints[1],
-            track_len: p.track_length,
-            tstamp: env.sim_time(),
-            episode_status: status.as_str(),
-            pause_duration: pause,
-        }
-        .write(&mut trace)?;
-        if gif {
-            let text = format!(
-                "lap {}/{}   {:.1} s   resets {}   {}",
-                (lap_times.len() as u32 + 1).min(rules.laps),
-                rules.laps,
-                env.sim_time(),
-                resets.total(),
-                status.as_str()
-            );
-            shots.push(shot(&env, &obs, &mut trail, text));
-        }
-        if finished || resets.total() > rules.max_resets || env.sim_time() + pause >= rules.max_seconds {
-            break;
-        }
-        if pause > 0.0 {
-            env.race_reset(pause, &mut obs.f32_data, &mut obs.u8_data);
-        }
-    }
-    trace.flush()?;
+    let mut run = RaceRun {
+        rules,
+        trace,
+        gif,
+        trail: Vec::new(),
+        shots: Vec::new(),
+        lap_times: Vec::new(),
+        resets: Resets::default(),
+        penalty_seconds: 0.0,
+        lap_start: 0.0,
+        steps: 0,
+        finished: false,
+        pause: 0.0,
+        stop: false,
+    };
+    run_episodes(&mut env, &mut driver, &EpisodePlan::new(1, seed), &mut run)
+        .with_context(|| format!("racing {}", agent.checkpoint.display()))?;
+    run.trace.flush()?;
+    let racer = &env.envs()[0];
     if gif {
         let cam_cfg = cfg
             .camera_config()
             .filter(|_| spec.parts.iter().any(|p| p.dtype == ObsDtype::U8));
         write_gif(
             &out.join("race.gif"),
-            &shots,
-            &trail,
-            env.track(),
+            &run.shots,
+            &run.trail,
+            racer.track(),
             cam_cfg.as_ref(),
             &GifOptions {
                 fps: 15,
@@ -372,19 +398,19 @@ pub fn race(
         agent: agent.name.clone(),
         checkpoint: agent.checkpoint.display().to_string(),
         track: cfg.world_name.clone(),
-        race_type: crate::evaluation::race_name(cfg.race_type()).to_string(),
+        race_type: cfg.race_type().name().to_string(),
         rules: rules.clone(),
-        finished,
-        total_time: env.sim_time(),
-        lap_times,
-        resets,
-        penalty_seconds,
-        last_lap_progress: if finished {
+        finished: run.finished,
+        total_time: racer.sim_time(),
+        lap_times: run.lap_times,
+        resets: run.resets,
+        penalty_seconds: run.penalty_seconds,
+        last_lap_progress: if run.finished {
             100.0
         } else {
-            env.params().progress.max(0.0)
+            racer.params().progress.max(0.0)
         },
-        steps,
+        steps: run.steps,
     })
 }
 

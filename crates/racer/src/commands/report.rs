@@ -8,7 +8,7 @@
 //! named in the report. Malformed files are errors naming the file and line.
 
 mod figures;
-mod table;
+use crate::tables as table;
 
 use crate::commands::race::CheckpointRace;
 use crate::progress::{Progress, STEPS};
@@ -817,8 +817,8 @@ pub fn write_report_to(run_dir: &Path, out: &Path) -> anyhow::Result<PathBuf> {
 
 #[cfg(test)]
 mod tests {
-    use super::table::tests::cell;
     use super::*;
+    use crate::tables::tests::cell;
 
     fn tmp(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("racer-report-{name}-{}", std::process::id()));
@@ -938,7 +938,8 @@ mod tests {
         let md = std::fs::read_to_string(&md_path).unwrap();
         for row in [
             "| `tt_wide` | 0.",
-            "| `tt_vegas` | 1.00 [1.00, 1.00] | 100.0 [100.0, 100.0] |",
+            // Criterion met (20 episodes at 100 %): marked, as in results.md.
+            "| `tt_vegas` | 1.00 [1.00, 1.00] ✓ | 100.0 [100.0, 100.0] |",
             "| `tt_track` |",
             "| `tt_vegas` |",
             "| `oa_part2` | — | — | — |",

@@ -3,22 +3,23 @@
 //! image(s) the agent saw (enlarged 2×), and the top-down track with the car, its trail,
 //! obstacles and bots.
 
-use super::parse_race_type;
-use crate::evaluation::{agent_env_config, check_agent_fits};
+use crate::evaluation::check_agent_fits;
 use crate::pictures::{camera_rgb, draw_scene, draw_track, register_font, TopDownView};
 use anyhow::{bail, Context};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use racer_rl::checkpoint::LoadedPolicy;
-use racer_rl::ppo::{act, ActBuffers};
+use racer_rl::eval::PolicyDriver;
 use racer_rl::DeviceChoice;
-use racer_sim::config::{EnvConfig, RaceType};
+use racer_sim::config::EnvConfig;
 use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::episode::EpisodeStatus;
+use racer_sim::episodes::{run_episodes, EpisodePlan, Observer, ObserverError};
 use racer_sim::geometry::{OrientedRect, Vec2};
+use racer_sim::scenario::race_config;
 use racer_sim::scene::SceneObject;
+use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::{ObsBatch, ObsDtype};
-use rand::SeedableRng;
 use std::path::PathBuf;
 
 /// By default a GIF has at most this many frames: longer episodes are drawn every 2nd step
@@ -34,21 +35,12 @@ const GAP: u32 = 4;
 pub struct VideoArgs {
     /// Checkpoint JSON (`RUN_DIR/<stage>/checkpoints/iter_NNNNNN.json`).
     checkpoint: PathBuf,
-    /// Track: a built-in WORLD_NAME or a path to a .npy/.csv waypoint file.
-    #[arg(long)]
-    track: String,
-    /// Drive the reversed (clockwise) direction.
-    #[arg(long)]
-    reverse: bool,
-    /// time_trial, object_avoidance or head_to_bot.
-    #[arg(long, default_value = "time_trial", value_parser = parse_race_type)]
-    race_type: RaceType,
-    /// Experiment or environment TOML the agent was trained with (sensors, camera size, action
-    /// space) [default: the stage's config.toml beside checkpoints/, else the checkpoint's
-    /// model_metadata]. Its observation must match the checkpoint's; the flags above win over
-    /// its keys.
-    #[arg(long)]
-    config: Option<PathBuf>,
+    #[command(flatten)]
+    venue: super::TrackArgs,
+    #[command(flatten)]
+    race: super::RaceTypeArgs,
+    #[command(flatten)]
+    agent_env: super::AgentEnvArgs,
     /// Seed for obstacle and bot placement.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -103,10 +95,9 @@ pub fn run(args: VideoArgs) -> anyhow::Result<()> {
     if args.max_steps == 0 {
         bail!("--max-steps must be at least 1");
     }
-    let mut env = agent_env_config(&args.checkpoint, args.config.as_deref())?;
-    env.world_name = args.track.clone();
-    env.reverse_dir = args.reverse;
-    let env = env.with_race_type(args.race_type);
+    let agent = args.agent_env.env_of(&args.checkpoint)?;
+    // A video is the start of a race: the agent at the start line of the track asked for.
+    let env = race_config(&agent, &args.venue.track, args.race.race_type, args.venue.reverse);
     let out = args
         .out
         .clone()
@@ -123,7 +114,7 @@ pub fn run(args: VideoArgs) -> anyhow::Result<()> {
     })?;
     println!(
         "{}: {} after {} steps, progress {:.1} %; wrote {} ({} frames of {}×{}, {:.1} MB)",
-        args.track,
+        args.venue.track,
         s.status.as_str(),
         s.steps,
         s.progress,
@@ -151,54 +142,30 @@ pub struct Shot {
 pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
     let ckpt = &opts.checkpoint;
     let cfg = opts.env.clone().for_evaluation();
-    let shared = EnvShared::new(&cfg).with_context(|| format!("building the environment for {}", cfg.world_name))?;
+    let shared = EnvShared::with_provider(&cfg, racer_python::PYTHON_REWARDS)
+        .with_context(|| format!("building the environment for {}", cfg.world_name))?;
     let spec = shared.obs_spec().clone();
     let loaded = LoadedPolicy::load(ckpt, Some(DeviceChoice::Cpu))
         .with_context(|| format!("loading checkpoint {}", ckpt.display()))?;
     check_agent_fits(ckpt, &loaded, &shared)?;
-    let policy = &loaded.policy;
-    let kind = policy.action_kind();
 
     let camera_part = spec.parts.iter().find(|p| p.dtype == ObsDtype::U8).cloned();
     let cam_cfg = cfg.camera_config().filter(|_| camera_part.is_some());
-    let mut env = RacerEnv::new(shared.clone(), opts.seed, 0, 1);
-    let mut obs = ObsBatch::zeros(&spec, 1);
-    env.reset(&mut obs.f32_data, &mut obs.u8_data);
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(opts.seed);
-    let mut buf = ActBuffers::default();
-    let mut trail: Vec<Vec2> = Vec::new();
-    let mut shots: Vec<Shot> = Vec::new();
-    let record = |env: &RacerEnv, obs: &ObsBatch, trail: &mut Vec<Vec2>, shots: &mut Vec<Shot>| {
-        let p = env.params();
-        let text = format!(
-            "step {}   progress {:.1} %   {:.2} m/s   {}",
-            shots.len(),
-            p.progress,
-            env.car().speed,
-            env.status().as_str()
-        );
-        shots.push(shot(env, obs, trail, text));
+    let mut env = VecEnv::from_shared(shared, 1, opts.seed, Some(1));
+    let mut driver = PolicyDriver::new(&loaded.policy, loaded.device, true, opts.seed);
+    let mut film = Film::default();
+    let plan = EpisodePlan {
+        episodes: 1,
+        seed: opts.seed,
+        max_steps: opts.max_steps,
     };
-    record(&env, &obs, &mut trail, &mut shots);
-    let mut steps = 0;
-    while steps < opts.max_steps {
-        act(policy, &obs, loaded.device, true, &mut rng, &mut buf);
-        let cmd = env
-            .decode(&buf.actions(kind), 0)
-            .with_context(|| format!("decoding the action of {}", ckpt.display()))?;
-        let out = env.step(cmd, &mut obs.f32_data, &mut obs.u8_data)?;
-        steps += 1;
-        record(&env, &obs, &mut trail, &mut shots);
-        if out.status.is_done() {
-            break;
-        }
-    }
-
+    run_episodes(&mut env, &mut driver, &plan, &mut film).with_context(|| format!("driving {}", ckpt.display()))?;
+    let racer = &env.envs()[0];
     let (frames, size) = write_gif(
         &opts.out,
-        &shots,
-        &trail,
-        env.track(),
+        &film.shots,
+        &film.trail,
+        racer.track(),
         cam_cfg.as_ref(),
         &GifOptions {
             fps: opts.fps,
@@ -207,13 +174,45 @@ pub fn write_video(opts: &VideoOptions) -> anyhow::Result<VideoSummary> {
         },
     )?;
     Ok(VideoSummary {
-        steps,
+        steps: film.shots.len().saturating_sub(1) as u64,
         frames,
         size,
-        status: env.status(),
-        progress: env.params().progress,
+        status: racer.status(),
+        progress: racer.params().progress,
         bytes: std::fs::metadata(&opts.out).map(|m| m.len()).unwrap_or(0),
     })
+}
+
+/// Films an episode: one shot after the reset and after every step.
+#[derive(Default)]
+struct Film {
+    trail: Vec<Vec2>,
+    shots: Vec<Shot>,
+}
+
+impl Film {
+    fn record(&mut self, env: &RacerEnv, obs: &ObsBatch) {
+        let p = env.params();
+        let text = format!(
+            "step {}   progress {:.1} %   {:.2} m/s   {}",
+            self.shots.len(),
+            p.progress,
+            env.car().speed,
+            env.status().as_str()
+        );
+        self.shots.push(shot(env, obs, &mut self.trail, text));
+    }
+}
+
+impl Observer<VecEnv> for Film {
+    fn on_reset(&mut self, env: &VecEnv, obs: &ObsBatch) -> Result<(), ObserverError> {
+        self.record(&env.envs()[0], obs);
+        Ok(())
+    }
+    fn on_step(&mut self, env: &VecEnv) -> Result<(), ObserverError> {
+        self.record(&env.envs()[0], &env.batch().obs);
+        Ok(())
+    }
 }
 
 /// Records what a frame shows of `env` now (the trail gains the car's model point).
@@ -392,6 +391,7 @@ mod tests {
     use super::*;
     use racer_rl::policy::PolicyConfig;
     use racer_rl::{PpoConfig, Trainer, TrainerConfig};
+    use racer_sim::scenario::RaceType;
     use std::path::Path;
 
     fn tmp(name: &str) -> PathBuf {

@@ -1,33 +1,21 @@
-//! The evaluation tables of `report.md`: Table 6 (agents × race types), the per-track table
-//! of the time-trial cells, and per-cell details.
+//! The evaluation tables: Table 6 (agents × race types; the one renderer of `results.md` and
+//! `report.md`), the per-track table of the time-trial cells, and per-cell details.
 
 use crate::results::{EvalCell, EvalResults};
+use racer_sim::scenario::{RaceType, PAPER_TRACKS};
 use std::fmt::Write;
 
 /// The paper's agents, in Table 6's row order.
 pub const PAPER_AGENTS: [&str; 5] = ["tt_wide", "tt_track", "tt_vegas", "oa_part2", "h2b_part2"];
 
-/// The three race types (results.json `scenario`), in Table 6's column order.
-pub const SCENARIOS: [&str; 3] = ["time_trial", "object_avoidance", "head_to_bot"];
-
-/// Table 6's column-group title for a scenario.
+/// Table 6's column-group title for a scenario (results.json `scenario`, a race type's name).
 pub fn scenario_title(s: &str) -> String {
-    match s {
-        "time_trial" => "Time-Trial".into(),
-        "object_avoidance" => "Object-Avoidance".into(),
-        "head_to_bot" => "Head-to-Bot".into(),
-        other => other.into(),
-    }
+    RaceType::from_name(s).map_or_else(|| s.to_string(), |r| r.info().title.to_string())
 }
 
 /// Short scenario label for figures (TT, OA, H2B).
 pub fn scenario_abbrev(s: &str) -> String {
-    match s {
-        "time_trial" => "TT".into(),
-        "object_avoidance" => "OA".into(),
-        "head_to_bot" => "H2B".into(),
-        other => other.into(),
-    }
+    RaceType::from_name(s).map_or_else(|| s.to_string(), |r| r.info().abbrev.to_string())
 }
 
 /// Agents in row order: the paper's five first (those present), then the others as they
@@ -46,9 +34,9 @@ pub fn agents(results: &EvalResults) -> Vec<String> {
     out
 }
 
-/// Scenario columns: the three race types, then any other scenario names in the file.
+/// Scenario columns: the race types, then any other scenario names in the file.
 pub fn scenarios(results: &EvalResults) -> Vec<String> {
-    let mut out: Vec<String> = SCENARIOS.iter().map(|s| s.to_string()).collect();
+    let mut out: Vec<String> = RaceType::ALL.iter().map(|i| i.name.to_string()).collect();
     for c in &results.cells {
         if !out.contains(&c.scenario) {
             out.push(c.scenario.clone());
@@ -68,15 +56,20 @@ pub fn ordered_cells(results: &EvalResults) -> Vec<&EvalCell> {
     out
 }
 
-/// The cell Table 6 shows for (agent, scenario): the native one if any, else the first in the
-/// file. Also says whether there was a choice (several tracks).
+/// The cell Table 6 shows for (agent, scenario): the native one if any, else the one on the
+/// paper's Part II track (reInvent2019_wide, where its baselines are evaluated), else the
+/// first in the file. Also says whether there was a choice (several tracks).
 pub fn table_cell<'a>(results: &'a EvalResults, agent: &str, scenario: &str) -> Option<(&'a EvalCell, bool)> {
     let cands: Vec<&EvalCell> = results
         .cells
         .iter()
         .filter(|c| c.agent == agent && c.scenario == scenario)
         .collect();
-    let pick = cands.iter().find(|c| c.native).or(cands.first())?;
+    let pick = cands
+        .iter()
+        .find(|c| c.native)
+        .or_else(|| cands.iter().find(|c| c.track == PAPER_TRACKS[0]))
+        .or(cands.first())?;
     Some((pick, cands.len() > 1))
 }
 
@@ -102,6 +95,11 @@ pub fn fmt_completion(c: &EvalCell) -> String {
     format!("{:.2} [{:.2}, {:.2}]", e.mean, e.lo, e.hi)
 }
 
+/// [`fmt_completion`] with ` ✓` when the project criterion is met.
+pub fn fmt_completion_marked(c: &EvalCell) -> String {
+    format!("{}{}", fmt_completion(c), if c.criterion_met { " ✓" } else { "" })
+}
+
 /// Mean progress (%) with its CI: `85.4 [71.0, 99.8]`.
 pub fn fmt_progress(c: &EvalCell) -> String {
     let e = c.progress;
@@ -118,7 +116,8 @@ pub fn fmt_lap(c: &EvalCell) -> String {
 
 /// Table 6: rows = agents, column groups = race types × (Compl., Prog. (%), Lap (s)); "—"
 /// where a cell was not evaluated, "n/a" where no episode completed; 95 % bootstrap CIs in
-/// brackets. Followed by a note for each (agent, race type) evaluated on several tracks.
+/// brackets; ` ✓` where the project criterion is met. Followed by a note for each (agent,
+/// race type) evaluated on several tracks.
 pub fn render_table6(results: &EvalResults) -> String {
     let used = scenarios(results);
     let mut t = String::new();
@@ -138,12 +137,20 @@ pub fn render_table6(results: &EvalResults) -> String {
     }
     t.push('\n');
     let mut notes = Vec::new();
+    let mut marked = false;
     for a in agents(results) {
         let _ = write!(t, "| `{a}` |");
         for s in &used {
             match table_cell(results, &a, s) {
                 Some((c, several)) => {
-                    let _ = write!(t, " {} | {} | {} |", fmt_completion(c), fmt_progress(c), fmt_lap(c));
+                    marked |= c.criterion_met;
+                    let _ = write!(
+                        t,
+                        " {} | {} | {} |",
+                        fmt_completion_marked(c),
+                        fmt_progress(c),
+                        fmt_lap(c)
+                    );
                     if several {
                         notes.push(format!("`{a}` / {} on `{}`", scenario_title(s), c.track));
                     }
@@ -159,6 +166,9 @@ pub fn render_table6(results: &EvalResults) -> String {
             "\nEvaluated on several tracks; the table shows {} (all tracks below).",
             notes.join(", ")
         );
+    }
+    if marked {
+        t.push_str("\n✓: the project criterion is met (5 consecutive episodes at 100 % progress).\n");
     }
     t
 }
