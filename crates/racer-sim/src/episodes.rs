@@ -5,7 +5,11 @@
 //! evaluation and `racer_rl::eval::evaluate`, the final evaluation and `racer eval`, `racer
 //! race` (its resets and laps are an observer that continues the episode), `racer video` (an
 //! observer that films it) and the Python `Trainer.evaluate`. Rollouts for learning are not
-//! episodes (they stop after a number of steps, mid-episode) and stay in the learner.
+//! episodes (they stop after a number of steps, mid-episode) and stay in the learner. The
+//! scripted pure-pursuit driver (`driver::drive_episode`, `racer drive`) commands the car
+//! directly in degrees and m/s, outside any action space, so it steps a `RacerEnv` of its
+//! own: making it a [`Driver`] needs a command batch in the vector interface first (with
+//! `action::Command` moved out of `action`, which imports `vector`).
 //!
 //! **Counting** (as SB3's `evaluate_policy`): env i contributes at most ⌈episodes / N⌉
 //! episodes, the first ones it finishes, so short episodes are not over-counted. When each
