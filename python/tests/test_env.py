@@ -248,3 +248,10 @@ def test_race_types_come_from_the_simulator():
     assert list(racer.env.RACE_TYPES) == ["time_trial", "object_avoidance", "head_to_bot"]
     assert racer.env.RACE_TYPES["object_avoidance"]["number_of_obstacles"] == 6
     assert racer.env.RACE_TYPES["head_to_bot"]["number_of_bot_cars"] == 3
+
+
+def test_a_reward_outside_the_simapps_range_stops_the_step_as_the_simapp_does():
+    env = gym.make("racer/TimeTrial-v0", reward_function=lambda params: 2e5, **LIDAR)
+    env.reset(seed=0)
+    with pytest.raises(RuntimeError, match=r"out of range: 200000.*\[-1e5, 1e5\][\s\S]*params:"):
+        env.step(2)

@@ -330,6 +330,9 @@ impl StepOutcome {
     }
 }
 
+/// The largest reward a step may have, either sign: the simapp's bound.
+pub const MAX_ABS_REWARD: f64 = 1e5;
+
 /// One environment. Build many from one [`EnvShared`].
 pub struct RacerEnv {
     shared: Arc<EnvShared>,
@@ -640,6 +643,14 @@ impl RacerEnv {
                 max_speed,
             })
             .map_err(|e| self.failure(e))?;
+        // The simapp refuses a reward outside this range (and NaN) with RewardFunctionError
+        // (rollout_agent_ctrl.py), so that a reward function cannot blow up the loss.
+        if !(-MAX_ABS_REWARD..=MAX_ABS_REWARD).contains(&reward) {
+            return Err(self.failure(RewardError::new(format!(
+                "reward score out of range: {reward}, expected [-1e5, 1e5] (the simapp stops with \
+                 RewardFunctionError too)"
+            ))));
+        }
         self.episode_return += reward;
         self.last_reward = reward;
         if self.status.is_done() {

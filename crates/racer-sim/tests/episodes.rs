@@ -197,3 +197,46 @@ fn a_training_env_drives_every_track_of_the_config() {
     assert_ne!(names[0], names[2]);
     assert!(names[2].contains("Vegas"), "{names:?}");
 }
+
+/// Pays a fixed reward every step.
+struct Fixed(f64);
+
+impl racer_sim::reward::RewardFn for Fixed {
+    fn name(&self) -> &'static str {
+        "fixed"
+    }
+    fn reward(&mut self, _: &racer_sim::reward::RewardInput<'_>) -> Result<f64, racer_sim::reward::RewardError> {
+        Ok(self.0)
+    }
+}
+
+impl racer_sim::reward::RewardFactory for Fixed {
+    fn make(&self) -> Box<dyn racer_sim::reward::RewardFn> {
+        Box::new(Fixed(self.0))
+    }
+}
+
+#[test]
+fn a_reward_outside_the_simapps_range_stops_the_step_with_its_params() {
+    let (cfg, _) = lidar_eval(RaceType::TimeTrial, 1);
+    for (reward, ok) in [
+        (1e5, true),
+        (-1e5, true),
+        (2e5, false),
+        (-1.5e5, false),
+        (f64::NAN, false),
+    ] {
+        let shared = EnvShared::with_reward(&cfg, std::sync::Arc::new(Fixed(reward))).unwrap();
+        let mut env = VecEnv::from_shared(shared, 1, 0, Some(1));
+        env.reset(0);
+        match env.step(Actions::Discrete(&[2])) {
+            Ok(b) => assert!(ok && b.rewards[0] as f64 == reward, "{reward}"),
+            Err(e) => {
+                let msg = e.to_string();
+                assert!(!ok, "{reward}: {msg}");
+                assert!(msg.contains("out of range") && msg.contains("[-1e5, 1e5]"), "{msg}");
+                assert!(msg.contains("params:") && msg.contains("\"progress\""), "{msg}");
+            }
+        }
+    }
+}
