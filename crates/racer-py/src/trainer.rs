@@ -8,7 +8,7 @@ use pyo3::types::PyDict;
 use racer_rl::{evaluate, DeviceChoice, PolicyConfig, PpoConfig, Trainer as RlTrainer, TrainerConfig};
 use racer_sim::config::EnvConfig;
 use racer_sim::env::EnvShared;
-use racer_sim::scenario::{evaluation_config, evaluation_env, training_env, EvalProtocol, Venue};
+use racer_sim::scenario::{evaluation_config, evaluation_env, EvalProtocol, Venue};
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::VectorEnv;
 use serde::Deserialize;
@@ -71,7 +71,7 @@ impl Trainer {
         }
         spec.ppo.validate(spec.num_envs).map_err(rl_error)?;
         // Every training track (`env.extra_world_names`), as `racer train` builds them.
-        let env = training_env(
+        let env = VecEnv::with_provider(
             &spec.env,
             racer_python::PYTHON_REWARDS,
             spec.num_envs,

@@ -420,13 +420,7 @@ impl Trainer {
     /// checkpoint's would train something other than the config says.
     pub fn resume_as(json: &Path, config: &TrainerConfig) -> Result<Trainer, RlError> {
         let meta = read_meta(json)?;
-        let differences = config_differences(&meta.config, config)?;
-        if !differences.is_empty() {
-            return Err(RlError::ResumeMismatch {
-                path: json.to_path_buf(),
-                differences,
-            });
-        }
+        check_resumable(json, &meta, config)?;
         let mut t = Trainer::new(config.clone(), &meta.observation_spec, &meta.action_spec)?;
         t.load(json, LoadMode::Resume)?;
         Ok(t)
@@ -510,9 +504,24 @@ impl Trainer {
     }
 }
 
+/// Whether the run of checkpoint `json` (its `meta`) may go on under `config`: the keys a
+/// resume may not change ([`Trainer::resume_as`]) equal, else [`RlError::ResumeMismatch`]
+/// naming each one.
+pub fn check_resumable(json: &Path, meta: &CheckpointMeta, config: &TrainerConfig) -> Result<(), RlError> {
+    let differences = config_differences(&meta.config, config)?;
+    if differences.is_empty() {
+        Ok(())
+    } else {
+        Err(RlError::ResumeMismatch {
+            path: json.to_path_buf(),
+            differences,
+        })
+    }
+}
+
 /// The keys of `now` that differ from `trained` (dotted, `ppo.learning_rate`), with both
 /// values, except those a resume may change ([`Trainer::resume_as`]).
-pub fn config_differences(trained: &TrainerConfig, now: &TrainerConfig) -> Result<Vec<String>, RlError> {
+fn config_differences(trained: &TrainerConfig, now: &TrainerConfig) -> Result<Vec<String>, RlError> {
     const MAY_CHANGE: [&str; 2] = ["ppo.total_iterations", "device"];
     let json = |c: &TrainerConfig| serde_json::to_value(c).map_err(|e| RlError::Config(format!("trainer config: {e}")));
     let (a, b) = (json(trained)?, json(now)?);

@@ -505,10 +505,14 @@ impl EnvConfig {
         for (i, p) in self.object_positions.iter().enumerate() {
             p.parse().map_err(|m| bad(&format!("object_positions[{i}]"), m))?;
         }
-        if !(self.reward_time_limit.is_finite() && self.reward_time_limit > 0.0) {
+        // Positive, and small enough to be a `Duration` (every env turns it into one).
+        if !(self.reward_time_limit > 0.0 && std::time::Duration::try_from_secs_f64(self.reward_time_limit).is_ok()) {
             return Err(bad(
                 "reward_time_limit",
-                format!("{} must be a positive number of seconds", self.reward_time_limit),
+                format!(
+                    "{} must be a positive number of seconds, at most about 1.8e19",
+                    self.reward_time_limit
+                ),
             ));
         }
         if self.max_steps == 0 {
@@ -709,6 +713,7 @@ speed_time_constant = 0.0
             ("lower_lane_change_time = 9.0", "lower_lane_change_time"),
             ("action_space = []", "action_space"),
             ("max_steps = 0", "max_steps"),
+            ("reward_time_limit = 1e30", "reward_time_limit"),
             ("[car]\nsubsteps = 0", "car"),
             ("[lidar]\nlayout = \"spiral\"", "lidar.layout"),
             ("start_position = 1.0", "start_position"),

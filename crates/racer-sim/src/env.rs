@@ -141,7 +141,7 @@ impl EnvShared {
     /// function. Their observation and action spaces are the same (only the track differs).
     pub fn new_per_track(cfg: &EnvConfig, rewards: &dyn RewardProvider) -> Result<Vec<Arc<Self>>, EnvBuildError> {
         cfg.validate()?;
-        Self::per_track_with_reward(cfg, Self::load_reward(cfg, rewards)?)
+        Self::build_per_track(cfg, Self::load_reward(cfg, rewards)?)
     }
 
     /// Like [`EnvShared::new_per_track`] with a reward function given directly (a Python
@@ -151,6 +151,11 @@ impl EnvShared {
         reward: Arc<dyn RewardFactory>,
     ) -> Result<Vec<Arc<Self>>, EnvBuildError> {
         cfg.validate()?;
+        Self::build_per_track(cfg, reward)
+    }
+
+    /// The tracks of a validated config.
+    fn build_per_track(cfg: &EnvConfig, reward: Arc<dyn RewardFactory>) -> Result<Vec<Arc<Self>>, EnvBuildError> {
         let mut set = vec![Self::build(cfg, Arc::clone(&reward))?];
         for (index, name) in cfg.extra_world_names.iter().enumerate() {
             let mut one = cfg.clone();
@@ -482,12 +487,12 @@ impl RacerEnv {
     pub fn command(&self) -> Command {
         self.command
     }
-    /// Sum of this episode's rewards so far.
     /// The reward of the last step (in full precision; the vector batch holds it as f32).
     pub fn last_reward(&self) -> f64 {
         self.last_reward
     }
 
+    /// Sum of this episode's rewards so far.
     pub fn episode_return(&self) -> f64 {
         self.episode_return
     }

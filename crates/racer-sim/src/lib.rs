@@ -21,8 +21,8 @@
 //! - [`randomization`]: per-episode domain randomisation (`[randomization]`; off by default).
 //! - [`vector`]: the vectorised environment interface learners consume.
 //! - [`vec_env`]: N racer envs stepped in parallel ([`VecEnv`]).
-//! - [`scenario`]: the race types (their names once) and how a config becomes a training,
-//!   an evaluation or a race env ([`EvalProtocol`]).
+//! - [`scenario`]: the race types (their names once) and how an agent's config becomes an
+//!   evaluation or a race env ([`EvalProtocol`]).
 //! - [`episodes`]: the one episode runner ([`run_episodes`]) and the [`Driver`] and
 //!   [`Observer`] it takes.
 //!

@@ -1,5 +1,6 @@
-//! Scenarios: the race types, and how an agent's [`EnvConfig`] becomes the env of a training
-//! run, an evaluation or a race.
+//! Scenarios: the race types, and how an agent's [`EnvConfig`] becomes the env of an
+//! evaluation or a race (a training run drives its config as it is: `VecEnv::new`, or
+//! `VecEnv::with_provider` for a reward file).
 //!
 //! This is the one room for "what is a time trial" and "how is an agent evaluated": the
 //! race types' names live in [`RaceType::ALL`] alone (serde, the command line, tables and
@@ -18,7 +19,7 @@
 //! (env k's RNG from `(seed, k)`); each env drives one episode, capped at `max_steps`.
 
 use crate::config::EnvConfig;
-use crate::env::{EnvBuildError, EnvShared};
+use crate::env::EnvShared;
 use crate::vec_env::VecEnv;
 use serde::{Deserialize, Serialize};
 
@@ -282,20 +283,6 @@ pub fn race_config(agent: &EnvConfig, track: &str, race: RaceType, reverse: bool
     cfg.reverse_dir = reverse;
     cfg.max_steps = 1_000_000;
     cfg
-}
-
-/// The training env of `cfg`: `num_envs` envs split over its tracks (`world_name` and
-/// `extra_world_names`), seeded from `seed`, auto-reset on, reward files loaded by
-/// `rewards`. Every trainer (the program's and the Python package's) builds its env here, so
-/// a multi-track config trains on all of them.
-pub fn training_env(
-    cfg: &EnvConfig,
-    rewards: &dyn crate::reward::RewardProvider,
-    num_envs: usize,
-    seed: u64,
-    threads: Option<usize>,
-) -> Result<VecEnv, EnvBuildError> {
-    VecEnv::with_provider(cfg, rewards, num_envs, seed, threads)
 }
 
 #[cfg(test)]

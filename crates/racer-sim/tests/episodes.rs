@@ -6,7 +6,7 @@
 use racer_sim::config::EnvConfig;
 use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::episodes::{run_episodes, AtEpisodeEnd, Driver, EpisodePlan, Observer, ObserverError};
-use racer_sim::scenario::{evaluation_config, evaluation_env, training_env, EvalProtocol, RaceType, Venue};
+use racer_sim::scenario::{evaluation_config, evaluation_env, EvalProtocol, RaceType, Venue};
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::{Actions, EpisodeSummary, ObsBatch, VectorEnv};
 
@@ -111,9 +111,24 @@ fn envs_owing_several_episodes_count_at_most_their_quota() {
     for k in 0..2 {
         assert!(got.iter().filter(|e| e.env_index == k).count() <= 3, "{got:?}");
     }
-    // The runner leaves the env auto-resetting as it found it.
-    let b = env.step(Actions::Discrete(&[0, 0])).unwrap();
-    assert_eq!(b.obs.num_envs, 2);
+}
+
+#[test]
+fn a_run_that_held_its_envs_leaves_them_auto_resetting() {
+    let (cfg, protocol) = lidar_eval(RaceType::TimeTrial, 2);
+    let mut env = evaluation_env(EnvShared::new(&cfg).unwrap(), &protocol, Some(1));
+    run_episodes(&mut env, &mut Constant(vec![0]), &EpisodePlan::new(2, 0), &mut ()).unwrap();
+    // Both envs were held at their ends; the next run's episodes reset as they end.
+    env.reset(0);
+    let mut ended = 0;
+    for _ in 0..400 {
+        ended += env.step(Actions::Discrete(&[0, 0])).unwrap().finished.len();
+        if ended > 0 {
+            break;
+        }
+    }
+    assert!(ended > 0);
+    assert!((0..2).all(|i| env.is_running(i)), "an ended episode was held");
 }
 
 /// Continues the first episode end once (as a race's reset does), counts the second, and
@@ -190,7 +205,7 @@ fn a_training_env_drives_every_track_of_the_config() {
         extra_world_names: vec!["Vegas_track".into()],
         ..EnvConfig::default()
     };
-    let env = training_env(&cfg, &racer_sim::reward::BuiltInRewards, 4, 0, Some(1)).unwrap();
+    let env = VecEnv::new(&cfg, 4, 0, Some(1)).unwrap();
     let names: Vec<&str> = env.envs().iter().map(|e| e.track().name()).collect();
     assert_eq!(names[0], names[1]);
     assert_eq!(names[2], names[3]);

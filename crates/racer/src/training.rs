@@ -165,19 +165,13 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         // A finished stage is done unless the config now asks for more iterations; a
         // config that differs otherwise is refused as for any resume.
         let trained = match &latest {
-            Some(ck) => Some(racer_rl::checkpoint::read_meta(ck)?),
+            Some(ck) => {
+                let meta = racer_rl::checkpoint::read_meta(ck)?;
+                racer_rl::checkpoint::check_resumable(ck, &meta, &trainer_config)?;
+                Some(meta)
+            }
             None => None,
         };
-        if let (Some(ck), Some(meta)) = (&latest, &trained) {
-            let differences = racer_rl::checkpoint::config_differences(&meta.config, &trainer_config)?;
-            if !differences.is_empty() {
-                return Err(racer_rl::RlError::ResumeMismatch {
-                    path: ck.clone(),
-                    differences,
-                }
-                .into());
-            }
-        }
         match trained {
             Some(meta) if meta.iteration < exp.iterations => {
                 println!(

@@ -64,10 +64,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let agent = args.agent_env.load_agent(&name, &args.checkpoint)?;
     let race_type = args.race.race_type;
     crate::experiment::check_tracks(&args.track, |_, t| format!("--track {t:?}"))?;
+    let protocol = EvalProtocol::final_eval(args.episodes, args.seed, args.max_steps);
     let mut cells = Vec::with_capacity(args.track.len());
     for track in &args.track {
         let native = agent.env.race_type() == race_type && agent.env.world_name == *track;
-        let protocol = EvalProtocol::final_eval(args.episodes, args.seed, args.max_steps);
         cells.push(eval_cell(&agent, race_type, track, native, &protocol)?);
     }
     let out = args.out.unwrap_or_else(|| {

@@ -151,6 +151,7 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
 /// Runs the evaluation matrix of [`plan`] over the stages' final checkpoints.
 pub fn final_evaluation(m: &Manifest, finals: &[(String, PathBuf)]) -> anyhow::Result<EvalResults> {
     let cells = plan(m);
+    let protocol = EvalProtocol::final_eval(m.final_eval_episodes, m.final_eval_seed, m.final_eval_max_steps);
     let mut results = EvalResults::default();
     for (name, ck) in finals {
         if !cells.iter().any(|c| &c.agent == name) {
@@ -161,7 +162,6 @@ pub fn final_evaluation(m: &Manifest, finals: &[(String, PathBuf)]) -> anyhow::R
             .checkpoints
             .push((name.clone(), agent.checkpoint.display().to_string()));
         for c in cells.iter().filter(|c| &c.agent == name) {
-            let protocol = EvalProtocol::final_eval(m.final_eval_episodes, m.final_eval_seed, m.final_eval_max_steps);
             results
                 .cells
                 .push(eval_cell(&agent, c.race, &c.track, c.native, &protocol)?);
