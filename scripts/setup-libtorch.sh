@@ -9,8 +9,10 @@
 #                    libtorch_cpu.so links against (~540 MB); no GPU needed, no 3 GB CUDA wheels.
 #   RACER_TORCH=cuda torch with all of its CUDA dependencies, for machines with an NVIDIA GPU.
 #
-# Wheels already in a local pip cache folder (RACER_TORCH_WHEELS, default /tmp/torchwarm) are
-# used when that folder exists; otherwise pip downloads them from PyPI.
+# The wheels are downloaded once into .deps/wheels and kept: scripts/setup-python.sh and the
+# fresh-install test (python/tests/test_install.py) install PyPI's torch from the same files,
+# so nothing is fetched twice. Wheels already in a local folder (RACER_TORCH_WHEELS, default
+# /tmp/torchwarm) are used when that folder exists; otherwise pip downloads them from PyPI.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -67,12 +69,15 @@ for tag in manylinux2014_x86_64 manylinux_2_17_x86_64 manylinux_2_25_x86_64 many
 done
 TMP="$DEST.tmp.$$"
 rm -rf "$TMP"
-mkdir -p "$(dirname "$DEST")"
+mkdir -p "$(dirname "$DEST")" .deps/wheels
 # The wheel's libtorch is the same for every Python; pin the platform so any Python's pip
 # fetches the same files.
+"$PY" -m pip download --quiet --disable-pip-version-check --dest .deps/wheels \
+  --only-binary=:all: "${PLATFORMS[@]}" --python-version 3.11 \
+  "${DEPS[@]}" "${FIND_LINKS[@]}" "${PKGS[@]}"
 "$PY" -m pip install --quiet --disable-pip-version-check --no-warn-script-location \
   --target "$TMP" --only-binary=:all: "${PLATFORMS[@]}" --python-version 3.11 \
-  "${DEPS[@]}" "${FIND_LINKS[@]}" "${PKGS[@]}"
+  --no-index --find-links .deps/wheels "${DEPS[@]}" "${PKGS[@]}"
 test -f "$TMP/torch/lib/libtorch_cpu.so"
 rm -rf "$DEST"
 mv "$TMP" "$DEST"

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Sets up the Python side: a venv in the git-ignored .deps/venv with the `racer` package
-# (built from crates/racer-py by maturin) and what the tests and examples use: gymnasium,
-# Stable-Baselines3, pytest.
+# Sets up the Python side: a venv in the git-ignored .deps/venv with racer's two wheels, built
+# by maturin into target/wheels (racer-deepracer: the simulator, crates/racer-py;
+# racer-deepracer-train: racer.Trainer, racer.Policy and the racer command, crates/racer-py-train)
+# and what the tests and examples use: gymnasium, Stable-Baselines3, Ray, pytest.
 #
 # torch is not downloaded a second time: the venv sees the wheel that setup-libtorch.sh
 # unpacked into .deps/torch (a .pth file). That install holds only the libraries libtorch_cpu
@@ -23,14 +24,17 @@ if [[ ! -f "$TORCH_DIR/.python-importable" ]]; then
   echo "setup-python: adding torch's CUDA libraries to $TORCH_DIR so that \`import torch\` works ..." >&2
   TMP="$TORCH_DIR.cuda.$$"
   rm -rf "$TMP"
-  # The wheel's Requires-Dist for Linux (torch 2.13.0), minus the two setup-libtorch has.
+  # The wheel's Requires-Dist for Linux (torch 2.13.0), minus the two setup-libtorch has;
+  # downloaded into .deps/wheels, where the fresh-install test finds them too.
+  CUDA_LIBS=(nvidia-cublas==13.1.1.3 nvidia-cuda-nvrtc==13.0.88 nvidia-cudnn-cu13==9.20.0.48
+    nvidia-cufft==12.0.0.61 nvidia-cufile==1.15.1.6 nvidia-curand==10.4.0.35
+    nvidia-cusolver==12.0.4.66 nvidia-cusparse==12.6.3.3 nvidia-cusparselt-cu13==0.8.1
+    nvidia-nccl-cu13==2.29.7 nvidia-nvjitlink==13.5.79 nvidia-nvshmem-cu13==3.4.5
+    nvidia-nvtx==13.0.85)
+  python3 -m pip download --quiet --disable-pip-version-check --dest .deps/wheels \
+    --only-binary=:all: --no-deps "${CUDA_LIBS[@]}"
   python3 -m pip install --quiet --disable-pip-version-check --no-warn-script-location \
-    --target "$TMP" --only-binary=:all: --no-deps \
-    nvidia-cublas==13.1.1.3 nvidia-cuda-nvrtc==13.0.88 nvidia-cudnn-cu13==9.20.0.48 \
-    nvidia-cufft==12.0.0.61 nvidia-cufile==1.15.1.6 nvidia-curand==10.4.0.35 \
-    nvidia-cusolver==12.0.4.66 nvidia-cusparse==12.6.3.3 nvidia-cusparselt-cu13==0.8.1 \
-    nvidia-nccl-cu13==2.29.7 nvidia-nvjitlink==13.5.79 nvidia-nvshmem-cu13==3.4.5 \
-    nvidia-nvtx==13.0.85
+    --target "$TMP" --only-binary=:all: --no-deps --no-index --find-links .deps/wheels "${CUDA_LIBS[@]}"
   cp -a "$TMP/nvidia/." "$TORCH_DIR/nvidia/"
   cp -a "$TMP"/*.dist-info "$TORCH_DIR/"
   rm -rf "$TMP"
@@ -51,10 +55,11 @@ if [[ ! -f "$STAMP" ]]; then
   touch "$STAMP"
 fi
 
-echo "setup-python: building the racer wheel ..." >&2
+echo "setup-python: building the racer wheels ..." >&2
 rm -rf target/wheels
-# pyproject.toml sets auditwheel = "skip": racer.Trainer links the project's libtorch in .deps/torch (by rpath);
-# repairing the wheel would copy 1 GB of it into the wheel.
 (cd python && "../$VENV/bin/maturin" build --quiet --release -o ../target/wheels) >&2
-"$VENV/bin/pip" install --quiet --disable-pip-version-check --force-reinstall --no-deps target/wheels/racer-*.whl
+(cd python/train && "../../$VENV/bin/maturin" build --quiet --release -o ../../target/wheels) >&2
+# --no-deps: torch is .deps/torch (the .pth above), not a second download from PyPI.
+"$VENV/bin/pip" install --quiet --disable-pip-version-check --force-reinstall --no-deps \
+  target/wheels/racer_deepracer-*.whl target/wheels/racer_deepracer_train-*.whl
 echo "setup-python: done ($VENV)" >&2

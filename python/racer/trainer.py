@@ -1,4 +1,7 @@
-"""`racer.Trainer`: racer's own PPO (Rust, libtorch), one iteration at a time from Python."""
+"""`racer.Trainer`: racer's own PPO (Rust, libtorch), one iteration at a time from Python.
+
+The learner is the training wheel's (`pip install "racer-deepracer[train]"`); this class is
+importable without it and says what to install when constructed."""
 
 from __future__ import annotations
 
@@ -7,7 +10,7 @@ import os
 import tomllib
 from typing import Any, Optional, Union
 
-from racer import _racer
+from racer._train import native
 from racer.env import env_config
 
 #: Experiment keys that describe a `racer train` run rather than the learner; a Trainer
@@ -41,7 +44,7 @@ class Trainer:
             env_cfg = env_config(config=table.get("env", {}), race_type=overrides["race_type"])
         spec = {k: v for k, v in table.items() if k not in _RUN_KEYS | {"race_type", "env"}}
         spec["env"] = env_cfg
-        self._t = _racer.Trainer(json.dumps(spec))
+        self._t = native().Trainer(json.dumps(spec))
 
     def train_iteration(self) -> dict:
         """One PPO iteration; its metrics (`rollout/ep_rew_mean`, `race/progress`,

@@ -1,4 +1,7 @@
-//! `racer._racer`: the native half of the `racer` Python package.
+//! `racer._racer`: the native half of the `racer` Python package's simulator wheel
+//! (`racer-deepracer`). It links no libtorch, so `pip install racer-deepracer` gives the
+//! gymnasium envs without torch; training is the `racer-deepracer-train` wheel
+//! (crates/racer-py-train).
 //!
 //! One class, [`Sim`]: N racer-sim environments stepped together in Rust (all cores, the GIL
 //! released while the physics and cameras run). The gymnasium classes in
@@ -18,9 +21,6 @@ use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::{ActionSpec, Actions, ObsDtype, VectorEnv};
 use std::time::Duration;
 
-mod policy;
-mod trainer;
-
 /// `(env index, episode return, length, {metric: value})` of an ended episode.
 type Finished<'py> = (usize, f64, u64, Bound<'py, PyDict>);
 
@@ -30,7 +30,7 @@ struct Sim {
     env: VecEnv,
 }
 
-pub(crate) fn value_error(e: impl std::fmt::Display) -> PyErr {
+fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(format!("{e:#}"))
 }
 
@@ -345,8 +345,6 @@ fn config_json_from_toml(path: &str) -> PyResult<String> {
 #[pymodule]
 fn _racer(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Sim>()?;
-    m.add_class::<trainer::Trainer>()?;
-    m.add_class::<policy::Policy>()?;
     m.add_function(wrap_pyfunction!(track_names, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(race_types_json, m)?)?;

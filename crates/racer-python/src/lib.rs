@@ -91,8 +91,13 @@ impl PythonReward {
             .expect("no NUL in a generated name");
         Python::initialize();
         Python::attach(|py| {
-            let m = PyModule::from_code(py, &code, &file, &module)
-                .map_err(|e| bad(format!("loading it failed:\n{}", format_exception(py, &e))))?;
+            let m = PyModule::from_code(py, &code, &file, &module).map_err(|e| {
+                bad(format!(
+                    "loading it failed:\n{}{}",
+                    format_exception(py, &e),
+                    missing_module_hint(py, &e)
+                ))
+            })?;
             let f = m.getattr("reward_function").map_err(|_| {
                 bad(
                     "defines no `reward_function`; expected `def reward_function(params): ... return float(reward)`"
@@ -195,6 +200,33 @@ impl RewardFn for PythonRewardFn {
 
 /// The function's return value as a reward: a finite number (a float, an int, a numpy
 /// scalar; not a bool, a string or None).
+/// For an import that failed: which interpreter looked, and how to install the module into
+/// it (the `racer` command runs reward files in the Python it was started from, the binary
+/// built from source in the Python it was built against).
+fn missing_module_hint(py: Python<'_>, e: &PyErr) -> String {
+    if !e.is_instance_of::<pyo3::exceptions::PyImportError>(py) {
+        return String::new();
+    }
+    let sys = match py.import("sys") {
+        Ok(sys) => sys,
+        Err(_) => return String::new(),
+    };
+    let get = |name: &str| sys.getattr(name).map(|v| v.to_string()).unwrap_or_else(|_| "?".into());
+    let (exe, version, prefix) = (get("executable"), get("version"), get("prefix"));
+    let version = version.split_whitespace().next().unwrap_or("?").to_string();
+    let module = e
+        .value(py)
+        .getattr("name")
+        .ok()
+        .filter(|n| !n.is_none())
+        .map(|n| n.to_string())
+        .unwrap_or_else(|| "the module".into());
+    format!(
+        "\nThe reward file runs in Python {version} ({exe}, environment {prefix}), which cannot import \
+         {module}; install it there: {exe} -m pip install {module}"
+    )
+}
+
 fn to_reward(v: &Bound<'_, PyAny>) -> Result<f64, String> {
     let shown = || {
         v.repr()
@@ -358,6 +390,23 @@ def reward_function(params):
         assert!(e.message.contains("defines no `reward_function`"), "{e}");
         let e = load("reward_function = 3\n").err().unwrap();
         assert!(e.message.contains("is a int, not a function"), "{e}");
+        // A missing module names itself, the interpreter that looked, and the install command.
+        let e = load("import no_such_module_xyz\ndef reward_function(params):\n    return 1.0\n")
+            .err()
+            .unwrap();
+        let exe = Python::attach(|py| py.import("sys").unwrap().getattr("executable").unwrap().to_string());
+        assert!(e.message.contains("No module named 'no_such_module_xyz'"), "{e}");
+        assert!(
+            e.message.contains(&format!("{exe} -m pip install no_such_module_xyz")),
+            "{e}"
+        );
+        let e = load("def reward_function(params):\n    return 1.0\nraise ValueError('x')\n")
+            .err()
+            .unwrap();
+        assert!(
+            !e.message.contains("pip install"),
+            "only an import error gets the hint: {e}"
+        );
 
         let p = params();
         let call = |src: &str| load(src).unwrap().make().reward(&input(&p)).unwrap_err().message;

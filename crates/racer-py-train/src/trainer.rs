@@ -50,7 +50,7 @@ fn rl_error(e: racer_rl::RlError) -> PyErr {
 }
 
 /// racer's PPO on N racer-sim envs.
-#[pyclass(module = "racer._racer", unsendable)]
+#[pyclass(module = "racer_train._racer_train", unsendable)]
 pub struct Trainer {
     trainer: RlTrainer,
     env: VecEnv,

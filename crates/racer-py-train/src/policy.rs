@@ -13,7 +13,7 @@ use racer_sim::vector::{ObsBatch, ObsDtype};
 use std::path::PathBuf;
 use tch::Kind;
 
-#[pyclass(module = "racer._racer", unsendable)]
+#[pyclass(module = "racer_train._racer_train", unsendable)]
 pub struct Policy {
     loaded: LoadedPolicy,
 }
