@@ -9,13 +9,18 @@ et al. (2017), the future work the paper names.
 
 The same script runs on one machine (`ray.init()`) or, unchanged, on a Ray cluster:
 start the head with `ray start --head`, each worker with `ray start --address=HEAD:6379`
-(every node needs the racer wheel installed: `pip install racer-*.whl`), then run this
-script on the head with `RAY_ADDRESS=auto` (`ray.init()` then connects to the cluster).
+(every node needs racer installed: `pip install "racer-deepracer[train]"`), then run this
+script on the head with `RAY_ADDRESS=auto` (`ray.init()` then connects to the cluster) and a
+`--storage` every node can reach. Each result row names the node that ran it (`node_id`)
+and, after a checkpoint was loaded, which trial and node wrote it (`loaded_from`), so a run
+shows its trials moving across nodes.
 """
 import argparse
 import json
 import os
 import tempfile
+
+import pathlib
 
 import ray
 from ray import tune
@@ -50,20 +55,33 @@ class RacerTrainable(tune.Trainable):
         base["ppo"].update({k: config[k] for k in MUTATED if k in config})
         self.trainer = racer.Trainer(base)
         self.restores = 0  # exploit steps this trial took (checkpoints it loaded)
+        self.node_id = ray.get_runtime_context().get_node_id()
+        self.loaded_from = ""  # "trial@node" of the checkpoint loaded since the last step
 
     def step(self):
         m = self.trainer.train_iteration()
-        return {
+        result = {
             "ep_rew_mean": m.get("rollout/ep_rew_mean", 0.0),
             "progress": m.get("race/progress", 0.0),
             "learning_rate": self.trainer.hyperparameters["learning_rate"],
             "restores": self.restores,
+            "node_id": self.node_id,
+            "loaded_from": self.loaded_from,
+            "racer_module": racer.__file__,
         }
+        self.loaded_from = ""
+        return result
 
     def save_checkpoint(self, checkpoint_dir):
         self.trainer.save(checkpoint_dir)
+        # Provenance for the cluster test: which trial on which node wrote it.
+        pathlib.Path(checkpoint_dir, "written_by.json").write_text(json.dumps({"trial": self.trial_id, "node": self.node_id}))
 
     def load_checkpoint(self, checkpoint_dir):
+        written = pathlib.Path(checkpoint_dir, "written_by.json")
+        if written.exists():
+            w = json.loads(written.read_text())
+            self.loaded_from = f"{w['trial']}@{w['node']}"
         self.trainer.restore(checkpoint_dir)
         # The checkpoint carries its own trial's hyperparameters; keep this trial's
         # (already perturbed by PBT's explore step).
@@ -76,9 +94,23 @@ class RacerTrainable(tune.Trainable):
         return True
 
 
-def run(population: int, iterations: int, interval: int, storage: str, base: dict = BASE, synch: bool = False):
+def run(
+    population: int,
+    iterations: int,
+    interval: int,
+    storage: str,
+    base: dict = BASE,
+    synch: bool = False,
+    quantile_fraction: float = None,
+    reuse_actors: bool = True,
+):
     """Runs PBT. `synch` makes every trial wait for the others at each perturbation point
-    (Tune's synchronous PBT): slower on a busy cluster, but every interval then exploits."""
+    (Tune's synchronous PBT): slower on a busy cluster, but every interval then exploits.
+    `quantile_fraction`: the share of trials that exploit at each point (default a quarter,
+    half for fewer than 4 trials). `reuse_actors=False` starts a fresh actor for every
+    trial it resumes, which Ray may place on any node."""
+    if quantile_fraction is None:
+        quantile_fraction = 0.5 if population < 4 else 0.25
     pbt = PopulationBasedTraining(
         time_attr="training_iteration",
         perturbation_interval=interval,
@@ -87,7 +119,7 @@ def run(population: int, iterations: int, interval: int, storage: str, base: dic
             "ent_coef": tune.uniform(0.0, 0.02),
             "clip_range": tune.uniform(0.1, 0.3),
         },
-        quantile_fraction=0.5 if population < 4 else 0.25,
+        quantile_fraction=quantile_fraction,
         synch=synch,
     )
     tuner = tune.Tuner(
@@ -99,7 +131,7 @@ def run(population: int, iterations: int, interval: int, storage: str, base: dic
             "ent_coef": 0.01,
             "clip_range": 0.2,
         },
-        tune_config=tune.TuneConfig(scheduler=pbt, metric="ep_rew_mean", mode="max", reuse_actors=True),
+        tune_config=tune.TuneConfig(scheduler=pbt, metric="ep_rew_mean", mode="max", reuse_actors=reuse_actors),
         run_config=tune.RunConfig(
             name="racer_pbt",
             storage_path=storage,

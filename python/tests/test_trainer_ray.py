@@ -81,15 +81,5 @@ def test_population_based_training_exploits_a_checkpoint(tmp_path):
     assert max(r.metrics["restores"] for r in results) >= 1
 
 
-def test_rllib_ppo_trains_with_two_env_runners():
-    ray = pytest.importorskip("ray")
-    rl = load("rllib_ppo")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        algo = rl.build(env_runners=2, train_batch=400)
-        r = algo.train()
-        assert r["env_runners"]["num_env_steps_sampled"] >= 400
-        assert len(algo.env_runner_group.healthy_worker_ids()) == 2
-        algo.stop()
-    finally:
-        ray.shutdown()
+# RLlib with two env runners is tested on a two-node cluster (test_ray_cluster.py), one runner
+# per node.
