@@ -1,13 +1,12 @@
 """racer/DeepRacer-v0: the `deepracer` gym package's API (issue 25, item 5), and the seed's
 flattened observation."""
 
-import importlib.util
-
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import racer
+from helpers import load_example
 from racer.deepracer import DEFAULT_TRACK_CONFIG, default_reward_function
 
 CONTINUOUS = {
@@ -18,10 +17,8 @@ CONTINUOUS = {
 STATUS = {"lap_complete", "crashed", "reversed", "off_track", "immobilized", "time_up"}
 
 
-def test_the_package_s_example_script_runs(examples):
-    spec = importlib.util.spec_from_file_location("deepracer_gym", examples / "python" / "deepracer_gym.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+def test_the_package_s_example_script_runs():
+    script = load_example("deepracer_gym")
     results = script.rollout(episodes=2, seed=0)
     assert len(results) == 2
     for r in results:

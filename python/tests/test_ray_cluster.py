@@ -8,7 +8,6 @@ exploit a checkpoint that the other node wrote (through the shared storage_path)
 must run one env runner on each node. The cluster is stopped at the end whatever happens.
 """
 
-import importlib.util
 import os
 import pathlib
 import shutil
@@ -20,22 +19,8 @@ import tempfile
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-EXAMPLES = ROOT / "examples" / "python"
-
-TINY = {
-    "num_envs": 2,
-    "threads": 1,
-    "device": "cpu",
-    "env": {"sensor": ["STEREO_CAMERAS"], "camera": {"width": 48, "height": 36, "hfov": 1.13, "pitch_deg": 15.0}},
-    "ppo": {"rollout_steps": 64, "minibatch_size": 32, "epochs": 1},
-}
-
-
-def load(name):
-    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from helpers import TINY
+from helpers import load_example as load
 
 
 def free_ports(n):

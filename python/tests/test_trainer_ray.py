@@ -1,6 +1,5 @@
 """racer.Trainer, Ray Tune population based training over it, and RLlib on racer."""
 
-import importlib.util
 import os
 import pathlib
 
@@ -9,23 +8,8 @@ import pytest
 
 import racer
 
-EXAMPLES = pathlib.Path(__file__).resolve().parents[2] / "examples" / "python"
-TINY = {
-    "num_envs": 2,
-    "threads": 1,
-    "device": "cpu",
-    "iterations": 4,
-    # Small cameras: the policy sees the track, so different weights drive differently.
-    "env": {"sensor": ["STEREO_CAMERAS"], "camera": {"width": 48, "height": 36, "hfov": 1.13, "pitch_deg": 15.0}},
-    "ppo": {"rollout_steps": 64, "minibatch_size": 32, "epochs": 1},
-}
-
-
-def load(name):
-    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
-    m = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(m)
-    return m
+from helpers import TINY
+from helpers import load_example as load
 
 
 def test_trainer_iterates_saves_and_restores(tmp_path):
