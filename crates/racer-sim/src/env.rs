@@ -492,6 +492,35 @@ impl RacerEnv {
         self.last_reward
     }
 
+    /// The sim-trace row of the env as it stands (after a step, or the `prepare` row after
+    /// a reset): the model point, heading (deg), the commanded steering (deg) and speed
+    /// (m/s), the step's reward (0 on the prepare row), `tstamp` the episode's simulated
+    /// seconds and `episode` 0 (a [`crate::trace::SimTrace`] numbers and clocks them).
+    /// `action`: the discrete action's index, −1 for a continuous one or a scripted command.
+    pub fn trace_row(&self, action: i64, done: bool, pause_duration: f64) -> crate::trace::TraceRow<'static> {
+        let p = &self.params;
+        let prepare = self.status == EpisodeStatus::Prepare;
+        crate::trace::TraceRow {
+            episode: 0,
+            steps: p.steps as u64,
+            x: p.x,
+            y: p.y,
+            yaw: p.heading,
+            steer: p.steering_angle,
+            throttle: p.speed,
+            action,
+            reward: if prepare { 0.0 } else { self.last_reward },
+            done,
+            all_wheels_on_track: p.all_wheels_on_track,
+            progress: p.progress,
+            closest_waypoint: p.closest_waypoints[1],
+            track_len: p.track_length,
+            tstamp: self.sim_time,
+            episode_status: self.status.as_str(),
+            pause_duration,
+        }
+    }
+
     /// Sum of this episode's rewards so far.
     pub fn episode_return(&self) -> f64 {
         self.episode_return

@@ -9,7 +9,7 @@ pub const SIM_TRACE_HEADER: &str = "episode,steps,X,Y,yaw,steer,throttle,action,
 /// One sim-trace row. `x`, `y` are the model point (the reward params' x, y), `yaw` the
 /// heading in degrees, `steer`/`throttle` the commanded steering (deg) and speed (m/s),
 /// `action` the discrete index (−1 for continuous actions), `tstamp` simulated seconds.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct TraceRow<'a> {
     pub episode: u64,
     pub steps: u64,
@@ -65,6 +65,101 @@ impl TraceRow<'_> {
     }
 }
 
+/// The sim trace of one env across a training run, as the simapp writes
+/// `training-simtrace/<N>-iteration.csv`: each episode opens with its `prepare` row, episode
+/// numbers and `tstamp` (simulated seconds) continue from episode to episode, and an
+/// episode's rows are handed out once it has ended ([`SimTrace::take_finished`]), so a file
+/// holds whole episodes.
+///
+/// [`crate::VecEnv::trace_env`] fills it from the env it steps; the caller drains it at each
+/// iteration's end and calls [`SimTrace::cut`] when it drops the env mid-episode (a new env
+/// after a checkpoint).
+#[derive(Debug, Clone, Default)]
+pub struct SimTrace {
+    next_episode: u64,
+    /// Simulated seconds before the current episode (the last row's `tstamp`).
+    clock: f64,
+    current: Vec<TraceRow<'static>>,
+    finished: Vec<TraceRow<'static>>,
+}
+
+impl SimTrace {
+    /// A trace whose next episode is `next_episode`, at `clock` simulated seconds (a resumed
+    /// run continues from its last row: its episode + 1 and its `tstamp`).
+    pub fn starting_at(next_episode: u64, clock: f64) -> Self {
+        SimTrace {
+            next_episode,
+            clock,
+            ..Default::default()
+        }
+    }
+
+    /// The episode number the next `prepare` row gets, and the clock it starts at.
+    pub fn episode_and_clock(&self) -> (u64, f64) {
+        (self.next_episode, self.clock)
+    }
+
+    /// Opens an episode with its `prepare` row (`row.episode` and `row.tstamp` are set
+    /// here). An episode still open is cut first.
+    pub fn start(&mut self, mut row: TraceRow<'static>) {
+        self.cut();
+        row.episode = self.next_episode;
+        row.tstamp += self.clock;
+        self.current.push(row);
+    }
+
+    /// One step of the open episode (`row.tstamp`: seconds since the episode began). With
+    /// `row.done` the episode is finished. Ignored with no episode open.
+    pub fn step(&mut self, mut row: TraceRow<'static>) {
+        if self.current.is_empty() {
+            return;
+        }
+        row.episode = self.next_episode;
+        row.tstamp += self.clock;
+        let done = row.done;
+        self.current.push(row);
+        if done {
+            self.close();
+        }
+    }
+
+    /// Ends the open episode where it stands (its env is being dropped). An episode that
+    /// has only its `prepare` row never ran: it is forgotten, and its number is reused.
+    pub fn cut(&mut self) {
+        if self.current.len() <= 1 {
+            self.current.clear();
+            return;
+        }
+        self.close();
+    }
+
+    fn close(&mut self) {
+        if let Some(last) = self.current.last() {
+            // The clock as the file records it (ms), so a run resumed from the file goes on
+            // from exactly where an uninterrupted one does.
+            self.clock = format!("{:.3}", last.tstamp).parse().unwrap_or(last.tstamp);
+        }
+        self.next_episode += 1;
+        self.finished.append(&mut self.current);
+    }
+
+    /// The rows of the episodes that ended since the last call, in order.
+    pub fn take_finished(&mut self) -> Vec<TraceRow<'static>> {
+        std::mem::take(&mut self.finished)
+    }
+}
+
+/// Writes `rows` under the header as one CSV file's bytes.
+pub fn to_csv(rows: &[TraceRow<'_>]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(64 * (rows.len() + 1));
+    out.extend_from_slice(SIM_TRACE_HEADER.as_bytes());
+    out.push(b'\n');
+    for row in rows {
+        row.write(&mut out).expect("writing to a Vec cannot fail");
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -98,5 +193,53 @@ mod tests {
         assert_eq!(fields[9], "False");
         assert_eq!(fields[10], "True");
         assert_eq!(fields[15], "in_progress");
+    }
+
+    fn row(steps: u64, tstamp: f64, done: bool) -> TraceRow<'static> {
+        TraceRow {
+            episode: 99,
+            steps,
+            reward: 1.0,
+            done,
+            tstamp,
+            episode_status: if steps == 1 { "prepare" } else { "in_progress" },
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn episodes_are_numbered_on_and_handed_out_whole() {
+        let mut t = SimTrace::starting_at(5, 10.0);
+        t.start(row(1, 0.0, false));
+        t.step(row(2, 0.5, false));
+        assert!(t.take_finished().is_empty(), "an open episode is not handed out");
+        t.step(row(3, 1.0, true));
+        t.start(row(1, 0.0, false));
+        t.step(row(2, 0.5, false));
+        let rows = t.take_finished();
+        assert_eq!(rows.iter().map(|r| r.episode).collect::<Vec<_>>(), [5, 5, 5]);
+        assert_eq!(rows.iter().map(|r| r.tstamp).collect::<Vec<_>>(), [10.0, 10.5, 11.0]);
+        // Cut: the open episode ends where it stands; the next starts at its last time.
+        t.cut();
+        let rows = t.take_finished();
+        assert_eq!((rows.len(), rows[0].episode, rows[1].tstamp), (2, 6, 11.5));
+        assert_eq!(t.episode_and_clock(), (7, 11.5));
+        // A lone prepare row is forgotten, its number reused.
+        t.start(row(1, 0.0, false));
+        t.cut();
+        assert!(t.take_finished().is_empty());
+        assert_eq!(t.episode_and_clock(), (7, 11.5));
+        // A step with no open episode is ignored.
+        t.step(row(2, 0.5, true));
+        assert!(t.take_finished().is_empty());
+    }
+
+    #[test]
+    fn csv_has_the_header_and_one_line_per_row() {
+        let text = String::from_utf8(to_csv(&[row(1, 0.0, false), row(2, 0.1, true)])).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], SIM_TRACE_HEADER);
+        assert_eq!(lines.len(), 3);
+        assert!(lines[2].contains(",True,"), "{}", lines[2]);
     }
 }

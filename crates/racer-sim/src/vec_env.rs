@@ -9,10 +9,11 @@
 use crate::action::Command;
 use crate::config::EnvConfig;
 use crate::env::{EnvBuildError, EnvShared, RacerEnv};
+use crate::trace::SimTrace;
 use crate::vector::{
     check_action_batch, ActionSpec, Actions, EnvError, EpisodeSummary, ObsBatch, ObsSpec, StepBatch, VectorEnv,
 };
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// A vector of [`RacerEnv`]s with same-step auto-reset.
 pub struct VecEnv {
@@ -27,6 +28,23 @@ pub struct VecEnv {
     /// `running[i]`: env i is stepped. Only auto-reset off clears it (an ended episode holds
     /// its final state); a reset sets it again.
     running: Vec<bool>,
+    /// The env whose steps go into a sim trace ([`VecEnv::trace_env`]).
+    trace: Option<TracedEnv>,
+}
+
+/// One env's sim trace, shared with whoever writes it out.
+struct TracedEnv {
+    env: usize,
+    /// The discrete action of its last step (−1: continuous, or a scripted command).
+    action: i64,
+    sink: Arc<Mutex<SimTrace>>,
+}
+
+impl TracedEnv {
+    fn sink(&self) -> std::sync::MutexGuard<'_, SimTrace> {
+        // A panic while holding the lock leaves rows, not broken invariants: keep going.
+        self.sink.lock().unwrap_or_else(|e| e.into_inner())
+    }
 }
 
 impl VecEnv {
@@ -90,6 +108,23 @@ impl VecEnv {
             pool,
             threads,
             autoreset: true,
+            trace: None,
+        }
+    }
+
+    /// Records env `env`'s episodes into `sink` from now on (its `prepare` row at each reset,
+    /// then one row per step), as `racer train` writes `training-simtrace/`. Only one env is
+    /// traced: the simapp's worker traces the one car it runs, and a log tool expects one
+    /// episode at a time per worker. The cost is one row per step of that env.
+    pub fn trace_env(&mut self, env: usize, sink: Arc<Mutex<SimTrace>>) {
+        assert!(env < self.envs.len(), "trace_env: env {env} of {}", self.envs.len());
+        self.trace = Some(TracedEnv { env, action: -1, sink });
+    }
+
+    /// After env `i` was reset: its `prepare` row, when it is the traced env.
+    fn trace_reset(&self, i: usize) {
+        if let Some(t) = self.trace.as_ref().filter(|t| t.env == i) {
+            t.sink().start(self.envs[i].trace_row(-1, false, 0.0));
         }
     }
 
@@ -132,6 +167,7 @@ impl VecEnv {
             &mut obs.f32_data[i * fl..(i + 1) * fl],
             &mut obs.u8_data[i * ul..(i + 1) * ul],
         );
+        self.trace_reset(i);
     }
 
     /// Mutable access to the envs (probing poses).
@@ -148,6 +184,9 @@ impl VecEnv {
     pub fn step_commands(&mut self, commands: &[Command]) -> Result<&StepBatch, EnvError> {
         assert_eq!(commands.len(), self.envs.len(), "one command per env");
         self.commands.copy_from_slice(commands);
+        if let Some(t) = self.trace.as_mut() {
+            t.action = -1;
+        }
         self.run_step()?;
         Ok(&self.batch)
     }
@@ -161,6 +200,12 @@ impl VecEnv {
                 env: i,
                 reason: e.to_string(),
             })?;
+        }
+        if let Some(t) = self.trace.as_mut() {
+            t.action = match actions {
+                Actions::Discrete(a) => a[t.env],
+                Actions::Continuous(_) => -1,
+            };
         }
         Ok(())
     }
@@ -204,6 +249,10 @@ impl VecEnv {
             b.rewards[k] = out.reward as f32;
             b.terminated[k] = out.terminated();
             b.truncated[k] = out.truncated();
+            let traced = self.trace.as_ref().filter(|t| t.env == k);
+            if let Some(t) = traced {
+                t.sink().step(env.trace_row(t.action, out.status.is_done(), 0.0));
+            }
             if out.status.is_done() {
                 b.finished.push(EpisodeSummary {
                     env_index: k,
@@ -220,6 +269,9 @@ impl VecEnv {
                 b.final_obs.u8_data[k * ul..(k + 1) * ul].copy_from_slice(ou);
                 if self.autoreset {
                     env.reset(of, ou);
+                    if let Some(t) = traced {
+                        t.sink().start(env.trace_row(-1, false, 0.0));
+                    }
                 } else {
                     self.running[k] = false;
                 }
@@ -303,6 +355,9 @@ impl VectorEnv for VecEnv {
         self.batch.truncated.fill(false);
         self.batch.finished.clear();
         self.running.fill(true);
+        if let Some(i) = self.trace.as_ref().map(|t| t.env) {
+            self.trace_reset(i);
+        }
         &self.batch.obs
     }
     fn step(&mut self, actions: Actions<'_>) -> Result<&StepBatch, EnvError> {

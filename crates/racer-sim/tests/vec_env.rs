@@ -201,3 +201,67 @@ fn a_multi_track_agent_is_evaluated_on_one_of_its_training_tracks() {
     let shared = EnvShared::new(&cfg).unwrap();
     assert_eq!(shared.track(false).name(), "Oval_track");
 }
+
+#[test]
+fn the_traced_env_writes_whole_numbered_episodes_each_opening_with_prepare() {
+    use racer_sim::trace::SimTrace;
+    use std::sync::{Arc, Mutex};
+    let cfg = EnvConfig {
+        sensor: vec![racer_sim::config::Sensor::Lidar],
+        ..Default::default()
+    };
+    let mut env = VecEnv::new(&cfg, 3, 7, Some(2)).unwrap();
+    let sink = Arc::new(Mutex::new(SimTrace::default()));
+    env.trace_env(1, Arc::clone(&sink));
+    env.reset(7);
+    let mut ended = 0;
+    let mut steps_of_env1 = 0;
+    for t in 0..300u64 {
+        // Env 1 steers hard left on odd steps: it leaves the track now and then.
+        let actions = [2, if t % 2 == 1 { 0 } else { 2 }, 4];
+        let b = env.step(Actions::Discrete(&actions)).unwrap();
+        steps_of_env1 += 1;
+        ended += b.finished.iter().filter(|f| f.env_index == 1).count();
+    }
+    assert!(ended >= 2, "env 1 must end some episodes, ended {ended}");
+    let rows = sink.lock().unwrap().take_finished();
+    let episodes: Vec<u64> = rows.iter().map(|r| r.episode).collect();
+    assert_eq!(
+        *episodes.last().unwrap() + 1,
+        ended as u64,
+        "one trace episode per ended episode"
+    );
+    assert!(
+        episodes.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1),
+        "numbered on"
+    );
+    for (k, r) in rows.iter().enumerate() {
+        let opens = k == 0 || rows[k - 1].episode != r.episode;
+        assert_eq!(opens, r.episode_status == "prepare", "row {k}: {r:?}");
+        if opens {
+            assert_eq!((r.steps, r.reward, r.action), (1, 0.0, -1), "row {k}");
+        } else {
+            assert_eq!(r.steps, rows[k - 1].steps + 1, "row {k}");
+            assert!(
+                r.action == 0 || r.action == 2,
+                "env 1's own action, row {k}: {}",
+                r.action
+            );
+            assert!(r.tstamp > rows[k - 1].tstamp, "the clock runs on, row {k}");
+        }
+        let last = k + 1 == rows.len() || rows[k + 1].episode != r.episode;
+        assert_eq!(last, r.done, "row {k}");
+    }
+    // The open episode is handed out when cut; its rows are the steps since the last end.
+    let open = {
+        let mut s = sink.lock().unwrap();
+        s.cut();
+        s.take_finished()
+    };
+    let traced_steps = rows
+        .iter()
+        .chain(&open)
+        .filter(|r| r.episode_status != "prepare")
+        .count();
+    assert_eq!(traced_steps, steps_of_env1);
+}

@@ -50,6 +50,10 @@ use std::path::{Path, PathBuf};
 fn default_num_envs() -> usize {
     8
 }
+fn default_true() -> bool {
+    true
+}
+
 fn default_ten() -> u64 {
     10
 }
@@ -82,6 +86,10 @@ pub struct Experiment {
     pub eval_episodes: usize,
     #[serde(default = "default_ten")]
     pub checkpoint_interval: u64,
+    /// Write `training-simtrace/<N>-iteration.csv` (env 0's episodes, DRfC's layout; on by
+    /// default).
+    #[serde(default = "default_true")]
+    pub training_simtrace: bool,
     /// Warm start (weights only, fresh optimizer, counters at 0 — paper §4.1): a checkpoint
     /// JSON, a stage directory (its `DONE` checkpoint), or in a manifest an experiment name.
     #[serde(default, skip_serializing_if = "Option::is_none")]

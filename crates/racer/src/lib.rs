@@ -13,6 +13,7 @@ mod pictures;
 mod progress;
 mod results;
 mod run_lock;
+mod simtrace;
 mod stats;
 mod tables;
 mod training;

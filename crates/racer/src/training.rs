@@ -4,8 +4,11 @@
 //! Layout: `DIR/config.toml` (the resolved experiment), `DIR/progress.{csv,jsonl}` and
 //! `DIR/events.out.tfevents.*` (one row per iteration), `DIR/checkpoints/iter_NNNNNN.{json,
 //! safetensors,adam.safetensors}` every `checkpoint_interval` iterations and at the end, and
-//! `DIR/DONE` (the stage's result: the final checkpoint's JSON path, or with
-//! `final_checkpoint = "best"` the best-evaluated one's), written atomically last.
+//! `DIR/model/model_metadata.json` and `DIR/training-simtrace/<N>-iteration.csv` (a
+//! DeepRacer-for-Cloud model folder's names; env 0's episodes in the simapp's sim-trace
+//! columns, N from 0: [`crate::simtrace`]), and `DIR/DONE` (the stage's result: the final
+//! checkpoint's JSON path, or with `final_checkpoint = "best"` the best-evaluated one's),
+//! written atomically last.
 //!
 //! A warm start (`init_from`) loads weights only, with a fresh Adam and counters at 0 (paper
 //! §4.1), and is recorded as `checkpoints/iter_000000` (the loaded weights, iteration 0).
@@ -25,6 +28,7 @@ use crate::evaluation::write_atomic;
 use crate::experiment::{Experiment, FinalCheckpoint};
 use crate::progress::Progress;
 use crate::run_lock::RunLock;
+use crate::simtrace::TrainingTraces;
 use anyhow::{bail, Context};
 use racer_rl::run::{run, EnvFactory, RunOptions};
 use racer_rl::{MetricsLogger, Trainer, TrainerConfig};
@@ -209,6 +213,14 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
     if let Some(sha256) = &reward_sha256 {
         model_metadata["reward_function"] = serde_json::json!({ "file": STAGE_REWARD_FILE, "sha256": sha256 });
     }
+    // Where a DRfC model folder keeps it, so log tools reading training-simtrace/ find the
+    // action space.
+    let metadata_dir = dir.join("model");
+    std::fs::create_dir_all(&metadata_dir).with_context(|| format!("creating {}", metadata_dir.display()))?;
+    write_atomic(
+        &metadata_dir.join("model_metadata.json"),
+        serde_json::to_string_pretty(&model_metadata)?.as_bytes(),
+    )?;
 
     // One per training track (`env.extra_world_names`); the first is `world_name`'s.
     let tracks = EnvShared::new_per_track(&exp.env, racer_python::PYTHON_REWARDS)
@@ -300,13 +312,23 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         model_metadata: Some(model_metadata),
         wall_seconds_offset: wall0,
     };
+    let traces = exp
+        .training_simtrace
+        .then(|| {
+            TrainingTraces::open(
+                dir,
+                trainer.iteration(),
+                (exp.ppo.rollout_steps / exp.num_envs.max(1)) as u64,
+            )
+        })
+        .transpose()?;
+    let mut trace_error = None;
     let mut make_env = || -> Box<dyn VectorEnv> {
-        Box::new(VecEnv::from_track_set(
-            tracks.clone(),
-            exp.num_envs,
-            exp.seed,
-            exp.threads,
-        ))
+        let mut venv = VecEnv::from_track_set(tracks.clone(), exp.num_envs, exp.seed, exp.threads);
+        if let Some(traces) = &traces {
+            venv.trace_env(0, traces.sink());
+        }
+        Box::new(venv)
     };
     let mut make_eval_env = eval_shared
         .map(|es| move || -> Box<dyn VectorEnv> { Box::new(evaluation_env(es.clone(), &eval_protocol, exp.threads)) });
@@ -345,6 +367,12 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
                     stats.fps
                 ),
             );
+            if let Some(Err(e)) = traces
+                .as_ref()
+                .map(|t| t.write_iteration(stats.iteration, r.checkpoint.is_some()))
+            {
+                trace_error.get_or_insert(e);
+            }
             pb.set_position(stats.iteration);
             pb.set_message(format!(
                 "rew {rew} prog {prog} eval {} fps {:.0}",
@@ -355,6 +383,10 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
     );
     pb.finish_and_clear();
     let final_ck = result.map_err(|e| mark_last_good(&ckdir, last_ck.as_deref(), anyhow::Error::new(e)))?;
+    if let Some(e) = trace_error {
+        // The training itself is saved; only a trace file could not be written.
+        return Err(e.context(format!("{}: writing the training sim-trace", exp.name)));
+    }
     let chosen = match exp.final_checkpoint {
         FinalCheckpoint::Last => final_ck,
         FinalCheckpoint::Best => {

@@ -269,6 +269,36 @@ fn pipeline_end_to_end_with_warm_start_and_exact_resume() {
             jsonl_without_wall_clock(&b.join(stage).join("progress.jsonl")),
             "{stage}/progress.jsonl differs"
         );
+        // ... the same training sim-traces, one file per iteration, byte for byte ...
+        let traces = |d: &Path| {
+            let dir = d.join(stage).join("training-simtrace");
+            let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(&dir)
+                .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+                .map(|e| e.unwrap().path())
+                .map(|p| {
+                    (
+                        p.file_name().unwrap().to_string_lossy().into_owned(),
+                        std::fs::read(&p).unwrap(),
+                    )
+                })
+                .collect();
+            files.sort();
+            files
+        };
+        let (ta, tb) = (traces(&a), traces(&b));
+        let iterations = if stage == "first" { 6 } else { 3 };
+        let names: Vec<String> = (0..iterations).map(|i| format!("{i}-iteration.csv")).collect();
+        assert_eq!(
+            ta.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>(),
+            names,
+            "{stage}: trace files"
+        );
+        for ((name, x), (_, y)) in ta.iter().zip(&tb) {
+            assert!(
+                x == y,
+                "{stage}/training-simtrace/{name} differs between the resumed and the uninterrupted run"
+            );
+        }
     }
     // ... and the same final evaluation.
     let cells = |d: &Path| json(&d.join("eval/results.json"))["cells"].clone();

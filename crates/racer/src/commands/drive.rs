@@ -82,25 +82,9 @@ pub fn run(args: DriveArgs) -> anyhow::Result<()> {
                      done: bool,
                      trace: &mut std::io::BufWriter<std::fs::File>|
      -> std::io::Result<()> {
-        let p = env.params();
         TraceRow {
-            episode: 0,
-            steps: p.steps as u64,
-            x: p.x,
-            y: p.y,
-            yaw: p.heading,
-            steer: p.steering_angle,
-            throttle: p.speed,
-            action: -1,
             reward,
-            done,
-            all_wheels_on_track: p.all_wheels_on_track,
-            progress: p.progress,
-            closest_waypoint: p.closest_waypoints[1],
-            track_len: p.track_length,
-            tstamp: p.sim_time,
-            episode_status: env.status().as_str(),
-            pause_duration: 0.0,
+            ..env.trace_row(-1, done, 0.0)
         }
         .write(trace)
     };

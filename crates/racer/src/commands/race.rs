@@ -272,25 +272,11 @@ impl Observer<VecEnv> for RaceRun<'_> {
             }
             _ => {}
         }
-        let p = env.params();
+        // One race is one trace episode; its steps count across the resets.
         TraceRow {
-            episode: 0,
             steps: self.steps,
-            x: p.x,
-            y: p.y,
-            yaw: p.heading,
-            steer: p.steering_angle,
-            throttle: p.speed,
-            action: -1,
             reward: env.last_reward(),
-            done: self.finished,
-            all_wheels_on_track: p.all_wheels_on_track,
-            progress: p.progress,
-            closest_waypoint: p.closest_waypoints[1],
-            track_len: p.track_length,
-            tstamp: env.sim_time(),
-            episode_status: status.as_str(),
-            pause_duration: self.pause,
+            ..env.trace_row(-1, self.finished, self.pause)
         }
         .write(&mut self.trace)?;
         if self.gif {
