@@ -10,8 +10,12 @@ from __future__ import annotations
 
 import json
 import os
-import tomllib
 from typing import Any, Callable, Optional, Union
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python < 3.11
+    import tomli as tomllib
 
 import gymnasium as gym
 import numpy as np

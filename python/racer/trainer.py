@@ -7,15 +7,19 @@ from __future__ import annotations
 
 import json
 import os
-import tomllib
 from typing import Any, Optional, Union
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python < 3.11
+    import tomli as tomllib
 
 from racer._train import native
 from racer.env import env_config
 
 #: Experiment keys that describe a `racer train` run rather than the learner; a Trainer
 #: accepts and ignores them, so an experiment TOML works unchanged.
-_RUN_KEYS = {"name", "eval_interval", "eval_episodes", "checkpoint_interval"}
+_RUN_KEYS = {"name", "eval_interval", "eval_episodes", "checkpoint_interval", "final_checkpoint", "training_simtrace"}
 
 
 class Trainer:

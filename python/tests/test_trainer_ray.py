@@ -40,6 +40,8 @@ def test_trainer_iterates_saves_and_restores(tmp_path):
 def test_trainer_reads_an_experiment_toml(tmp_path):
     (tmp_path / "exp.toml").write_text(
         'name = "tiny"\nnum_envs = 2\nthreads = 1\niterations = 2\neval_episodes = 0\nrace_type = "object_avoidance"\n'
+        # Keys of a `racer train` run, not of the learner: accepted and ignored.
+        'final_checkpoint = "best"\ntraining_simtrace = false\neval_interval = 2\ncheckpoint_interval = 2\n'
         '[env]\nsensor = ["LIDAR"]\n[ppo]\nrollout_steps = 64\nminibatch_size = 32\nepochs = 1\n'
     )
     t = racer.Trainer(tmp_path / "exp.toml")
