@@ -18,9 +18,9 @@ shows its trials moving across nodes.
 import argparse
 import json
 import os
-import tempfile
-
 import pathlib
+import tempfile
+from typing import Optional
 
 import ray
 from ray import tune
@@ -101,7 +101,7 @@ def run(
     storage: str,
     base: dict = BASE,
     synch: bool = False,
-    quantile_fraction: float = None,
+    quantile_fraction: Optional[float] = None,
     reuse_actors: bool = True,
 ):
     """Runs PBT. `synch` makes every trial wait for the others at each perturbation point

@@ -66,44 +66,41 @@ impl TraceRow<'_> {
 }
 
 /// The sim trace of one env across a training run, as the simapp writes
-/// `training-simtrace/<N>-iteration.csv`: each episode opens with its `prepare` row, episode
-/// numbers and `tstamp` (simulated seconds) continue from episode to episode, and an
-/// episode's rows are handed out once it has ended ([`SimTrace::take_finished`]), so a file
-/// holds whole episodes.
+/// `training-simtrace/<N>-iteration.csv`: each episode opens with its `prepare` row, `tstamp`
+/// (simulated seconds) runs on from episode to episode, and an episode is handed out once it
+/// has ended ([`SimTrace::take_finished`]), so a file holds whole episodes. Numbering the
+/// episodes is the writer's: it knows which file they go to.
 ///
 /// [`crate::VecEnv::trace_env`] fills it from the env it steps; the caller drains it at each
 /// iteration's end and calls [`SimTrace::cut`] when it drops the env mid-episode (a new env
 /// after a checkpoint).
 #[derive(Debug, Clone, Default)]
 pub struct SimTrace {
-    next_episode: u64,
     /// Simulated seconds before the current episode (the last row's `tstamp`).
     clock: f64,
     current: Vec<TraceRow<'static>>,
-    finished: Vec<TraceRow<'static>>,
+    finished: Vec<Vec<TraceRow<'static>>>,
 }
 
 impl SimTrace {
-    /// A trace whose next episode is `next_episode`, at `clock` simulated seconds (a resumed
-    /// run continues from its last row: its episode + 1 and its `tstamp`).
-    pub fn starting_at(next_episode: u64, clock: f64) -> Self {
+    /// A trace whose next episode starts at `clock` simulated seconds (a resumed run goes on
+    /// from its last row's `tstamp`).
+    pub fn starting_at(clock: f64) -> Self {
         SimTrace {
-            next_episode,
             clock,
             ..Default::default()
         }
     }
 
-    /// The episode number the next `prepare` row gets, and the clock it starts at.
-    pub fn episode_and_clock(&self) -> (u64, f64) {
-        (self.next_episode, self.clock)
+    /// The clock the next episode starts at.
+    pub fn clock(&self) -> f64 {
+        self.clock
     }
 
-    /// Opens an episode with its `prepare` row (`row.episode` and `row.tstamp` are set
-    /// here). An episode still open is cut first.
+    /// Opens an episode with its `prepare` row (its `tstamp` is put on the clock here). An
+    /// episode still open is cut first.
     pub fn start(&mut self, mut row: TraceRow<'static>) {
         self.cut();
-        row.episode = self.next_episode;
         row.tstamp += self.clock;
         self.current.push(row);
     }
@@ -114,7 +111,6 @@ impl SimTrace {
         if self.current.is_empty() {
             return;
         }
-        row.episode = self.next_episode;
         row.tstamp += self.clock;
         let done = row.done;
         self.current.push(row);
@@ -124,7 +120,7 @@ impl SimTrace {
     }
 
     /// Ends the open episode where it stands (its env is being dropped). An episode that
-    /// has only its `prepare` row never ran: it is forgotten, and its number is reused.
+    /// has only its `prepare` row never ran: it is forgotten.
     pub fn cut(&mut self) {
         if self.current.len() <= 1 {
             self.current.clear();
@@ -139,12 +135,11 @@ impl SimTrace {
             // from exactly where an uninterrupted one does.
             self.clock = format!("{:.3}", last.tstamp).parse().unwrap_or(last.tstamp);
         }
-        self.next_episode += 1;
-        self.finished.append(&mut self.current);
+        self.finished.push(std::mem::take(&mut self.current));
     }
 
-    /// The rows of the episodes that ended since the last call, in order.
-    pub fn take_finished(&mut self) -> Vec<TraceRow<'static>> {
+    /// The episodes that ended since the last call, in order, each its rows.
+    pub fn take_finished(&mut self) -> Vec<Vec<TraceRow<'static>>> {
         std::mem::take(&mut self.finished)
     }
 }
@@ -208,27 +203,30 @@ mod tests {
     }
 
     #[test]
-    fn episodes_are_numbered_on_and_handed_out_whole() {
-        let mut t = SimTrace::starting_at(5, 10.0);
+    fn episodes_are_handed_out_whole_on_one_clock() {
+        let mut t = SimTrace::starting_at(10.0);
         t.start(row(1, 0.0, false));
         t.step(row(2, 0.5, false));
         assert!(t.take_finished().is_empty(), "an open episode is not handed out");
         t.step(row(3, 1.0, true));
         t.start(row(1, 0.0, false));
         t.step(row(2, 0.5, false));
-        let rows = t.take_finished();
-        assert_eq!(rows.iter().map(|r| r.episode).collect::<Vec<_>>(), [5, 5, 5]);
-        assert_eq!(rows.iter().map(|r| r.tstamp).collect::<Vec<_>>(), [10.0, 10.5, 11.0]);
+        let episodes = t.take_finished();
+        assert_eq!(episodes.len(), 1);
+        assert_eq!(
+            episodes[0].iter().map(|r| r.tstamp).collect::<Vec<_>>(),
+            [10.0, 10.5, 11.0]
+        );
         // Cut: the open episode ends where it stands; the next starts at its last time.
         t.cut();
-        let rows = t.take_finished();
-        assert_eq!((rows.len(), rows[0].episode, rows[1].tstamp), (2, 6, 11.5));
-        assert_eq!(t.episode_and_clock(), (7, 11.5));
-        // A lone prepare row is forgotten, its number reused.
+        let episodes = t.take_finished();
+        assert_eq!((episodes.len(), episodes[0].len(), episodes[0][1].tstamp), (1, 2, 11.5));
+        assert_eq!(t.clock(), 11.5);
+        // A lone prepare row is forgotten.
         t.start(row(1, 0.0, false));
         t.cut();
         assert!(t.take_finished().is_empty());
-        assert_eq!(t.episode_and_clock(), (7, 11.5));
+        assert_eq!(t.clock(), 11.5);
         // A step with no open episode is ignored.
         t.step(row(2, 0.5, true));
         assert!(t.take_finished().is_empty());

@@ -203,7 +203,7 @@ fn a_multi_track_agent_is_evaluated_on_one_of_its_training_tracks() {
 }
 
 #[test]
-fn the_traced_env_writes_whole_numbered_episodes_each_opening_with_prepare() {
+fn the_traced_env_writes_whole_episodes_each_opening_with_prepare() {
     use racer_sim::trace::SimTrace;
     use std::sync::{Arc, Mutex};
     let cfg = EnvConfig {
@@ -224,33 +224,34 @@ fn the_traced_env_writes_whole_numbered_episodes_each_opening_with_prepare() {
         ended += b.finished.iter().filter(|f| f.env_index == 1).count();
     }
     assert!(ended >= 2, "env 1 must end some episodes, ended {ended}");
-    let rows = sink.lock().unwrap().take_finished();
-    let episodes: Vec<u64> = rows.iter().map(|r| r.episode).collect();
-    assert_eq!(
-        *episodes.last().unwrap() + 1,
-        ended as u64,
-        "one trace episode per ended episode"
-    );
-    assert!(
-        episodes.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1),
-        "numbered on"
-    );
-    for (k, r) in rows.iter().enumerate() {
-        let opens = k == 0 || rows[k - 1].episode != r.episode;
-        assert_eq!(opens, r.episode_status == "prepare", "row {k}: {r:?}");
-        if opens {
-            assert_eq!((r.steps, r.reward, r.action), (1, 0.0, -1), "row {k}");
-        } else {
-            assert_eq!(r.steps, rows[k - 1].steps + 1, "row {k}");
+    let episodes = sink.lock().unwrap().take_finished();
+    assert_eq!(episodes.len(), ended, "one trace episode per ended episode");
+    let mut clock = -1.0;
+    for (e, rows) in episodes.iter().enumerate() {
+        assert_eq!(rows[0].episode_status, "prepare", "episode {e}");
+        assert_eq!(
+            (rows[0].steps, rows[0].reward, rows[0].action),
+            (1, 0.0, -1),
+            "episode {e}"
+        );
+        // The next episode starts at the last time as the file writes it (to the ms).
+        assert!(
+            rows[0].tstamp >= clock - 5e-4,
+            "the clock runs on across episodes, episode {e}"
+        );
+        for k in 1..rows.len() {
+            let r = &rows[k];
+            assert_ne!(r.episode_status, "prepare", "episode {e} row {k}");
+            assert_eq!(r.steps, rows[k - 1].steps + 1, "episode {e} row {k}");
             assert!(
                 r.action == 0 || r.action == 2,
-                "env 1's own action, row {k}: {}",
+                "env 1's own action, episode {e} row {k}: {}",
                 r.action
             );
-            assert!(r.tstamp > rows[k - 1].tstamp, "the clock runs on, row {k}");
+            assert!(r.tstamp > rows[k - 1].tstamp, "the clock runs on, episode {e} row {k}");
+            assert_eq!(r.done, k + 1 == rows.len(), "episode {e} row {k}");
         }
-        let last = k + 1 == rows.len() || rows[k + 1].episode != r.episode;
-        assert_eq!(last, r.done, "row {k}");
+        clock = rows.last().unwrap().tstamp;
     }
     // The open episode is handed out when cut; its rows are the steps since the last end.
     let open = {
@@ -258,10 +259,6 @@ fn the_traced_env_writes_whole_numbered_episodes_each_opening_with_prepare() {
         s.cut();
         s.take_finished()
     };
-    let traced_steps = rows
-        .iter()
-        .chain(&open)
-        .filter(|r| r.episode_status != "prepare")
-        .count();
+    let traced_steps = episodes.iter().chain(&open).map(|rows| rows.len() - 1).sum::<usize>();
     assert_eq!(traced_steps, steps_of_env1);
 }

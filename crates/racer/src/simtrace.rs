@@ -27,7 +27,7 @@
 
 use crate::evaluation::write_atomic;
 use anyhow::Context;
-use racer_sim::trace::{to_csv, SimTrace};
+use racer_sim::trace::{to_csv, SimTrace, TraceRow};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
@@ -51,15 +51,17 @@ fn index_of(name: &str) -> Option<u64> {
     name.strip_suffix("-iteration.csv")?.parse().ok()
 }
 
-/// `(episode, tstamp)` of the last data row of a trace file, if it has one.
-fn last_row(path: &Path) -> anyhow::Result<Option<(u64, f64)>> {
+/// The `tstamp` of the last data row of a trace file, if it has one.
+fn last_tstamp(path: &Path) -> anyhow::Result<Option<f64>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let Some(line) = text.lines().skip(1).filter(|l| !l.trim().is_empty()).last() else {
         return Ok(None);
     };
     let fields: Vec<&str> = line.split(',').collect();
-    let parse = || -> Option<(u64, f64)> { Some((fields.first()?.parse().ok()?, fields.get(14)?.parse().ok()?)) };
-    parse()
+    let tstamp = (fields.len() == racer_sim::trace::SIM_TRACE_HEADER.split(',').count())
+        .then(|| fields[14].parse().ok())
+        .flatten();
+    tstamp
         .map(Some)
         .with_context(|| format!("{}: the last row is not a sim-trace row: {line:?}", path.display()))
 }
@@ -87,14 +89,14 @@ impl TrainingTraces {
         kept.sort();
         let mut clock = 0.0;
         for (_, path) in kept.iter().rev() {
-            if let Some((_, tstamp)) = last_row(path)? {
+            if let Some(tstamp) = last_tstamp(path)? {
                 clock = tstamp;
                 break;
             }
         }
         Ok(TrainingTraces {
             dir,
-            sink: Arc::new(Mutex::new(SimTrace::starting_at(0, clock))),
+            sink: Arc::new(Mutex::new(SimTrace::starting_at(clock))),
             block: steps_per_env + 1,
         })
     }
@@ -108,7 +110,7 @@ impl TrainingTraces {
     /// episodes that ended in it; `envs_replaced`: the trainer dropped its envs after this
     /// iteration (a checkpoint), which ends the open episode too.
     pub fn write_iteration(&self, iteration: u64, envs_replaced: bool) -> anyhow::Result<PathBuf> {
-        let rows = {
+        let episodes = {
             let mut trace = self.sink.lock().unwrap_or_else(|e| e.into_inner());
             if envs_replaced {
                 trace.cut();
@@ -116,20 +118,13 @@ impl TrainingTraces {
             trace.take_finished()
         };
         let index = iteration.saturating_sub(1);
-        let mut rows = rows;
-        let count =
-            rows.windows(2).filter(|w| w[1].episode != w[0].episode).count() as u64 + u64::from(!rows.is_empty());
         // No iteration ends more episodes than its block holds (if one did, the numbers would
         // still increase; only deepracer-utils' grouping would suffer).
-        let mut number = index * self.block + self.block.saturating_sub(count);
-        let mut previous = rows.first().map(|r| r.episode);
-        for row in rows.iter_mut() {
-            if Some(row.episode) != previous {
-                previous = Some(row.episode);
-                number += 1;
-            }
-            row.episode = number;
-        }
+        let first = index * self.block + self.block.saturating_sub(episodes.len() as u64);
+        let rows: Vec<_> = (first..)
+            .zip(episodes)
+            .flat_map(|(number, rows)| rows.into_iter().map(move |row| TraceRow { episode: number, ..row }))
+            .collect();
         let path = self.dir.join(file_name(index));
         write_atomic(&path, &to_csv(&rows))?;
         Ok(path)
@@ -139,7 +134,6 @@ impl TrainingTraces {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use racer_sim::trace::TraceRow;
 
     fn row_at(tstamp: f64) -> TraceRow<'static> {
         TraceRow {
@@ -172,7 +166,7 @@ mod tests {
         );
         assert!(traces.join("1-iteration.csv").exists() && traces.join("notes.txt").exists());
         // 1-iteration.csv has no rows: the clock is 0-iteration.csv's last row's.
-        assert_eq!(t.sink.lock().unwrap().episode_and_clock().1, 1.5);
+        assert_eq!(t.sink.lock().unwrap().clock(), 1.5);
         // Iteration 3's two episodes close its block of 10 numbers: 28 and 29.
         {
             let mut sink = t.sink.lock().unwrap();
@@ -189,7 +183,7 @@ mod tests {
         let episodes: Vec<&str> = written.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
         assert_eq!(episodes, ["28", "28", "29", "29"]);
         let fresh = TrainingTraces::open(&dir, 0, 9).unwrap();
-        assert_eq!(fresh.sink.lock().unwrap().episode_and_clock(), (0, 0.0));
+        assert_eq!(fresh.sink.lock().unwrap().clock(), 0.0);
         assert!(!traces.join("0-iteration.csv").exists());
         std::fs::write(traces.join("0-iteration.csv"), format!("{header}\nnot,a,row\n")).unwrap();
         let err = TrainingTraces::open(&dir, 1, 9).err().unwrap();
