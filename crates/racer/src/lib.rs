@@ -4,6 +4,7 @@
 //! (`src/main.rs`) and the `racer` command of the Python package (`racer-py-train`), which runs
 //! it inside the user's Python with the libtorch of their `torch`.
 
+pub mod analysis;
 mod commands;
 mod drfc;
 mod evaluation;

@@ -228,3 +228,35 @@ pub fn write_topdown_png(path: &Path, track: &Track, trail: &[Vec2], objects: &[
         .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
     Ok(())
 }
+
+/// Draws a path of model points whose every step has its own colour (`colors[i]` for the
+/// segment that ends at `points[i]`, and a dot there), as the log-analysis notebooks scatter a
+/// value over an episode's positions, over a dark halo that keeps yellow and grey steps
+/// apart from the centre line and the road. `colors[0]` is unused: the first point is where
+/// the episode was prepared, before any step; it gets a white ring.
+pub fn draw_coloured_path<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    view: &TopDownView,
+    points: &[Vec2],
+    colors: &[RGBColor],
+) -> anyhow::Result<()> {
+    let width = view.stroke(2.5);
+    let radius = view.stroke(3.5).max(2);
+    let halo = RGBColor(25, 25, 30);
+    if points.len() > 1 {
+        draw_err(root.draw(&PathElement::new(view.poly(points), halo.stroke_width(width + 3))))?;
+    }
+    for (w, c) in points.windows(2).zip(colors.iter().skip(1)) {
+        draw_err(root.draw(&PathElement::new(
+            vec![view.pixel(w[0]), view.pixel(w[1])],
+            c.stroke_width(width),
+        )))?;
+        draw_err(root.draw(&Circle::new(view.pixel(w[1]), radius, c.filled())))?;
+    }
+    if let Some(&start) = points.first() {
+        let p = view.pixel(start);
+        draw_err(root.draw(&Circle::new(p, radius + 3, halo.filled())))?;
+        draw_err(root.draw(&Circle::new(p, radius + 2, WHITE.stroke_width(2))))?;
+    }
+    Ok(())
+}

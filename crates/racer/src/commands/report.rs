@@ -6,8 +6,14 @@
 //! `tt_track`, `tt_vegas`, `oa_part2`, `h2b_part2`) and any other stage folder holding a
 //! `progress.csv`, and `RUN_DIR/eval/results.json`. What exists is plotted; what does not is
 //! named in the report. Malformed files are errors naming the file and line.
+//!
+//! Stages with training sim-traces (`<stage>/training-simtrace/<N>-iteration.csv`) also get
+//! the log-analysis notebooks' view of their last iteration with an episode (and of any
+//! `--analyse STAGE:ITERATION`): the track with every step coloured by reward and by speed,
+//! reward per waypoint, the actions taken, and the per-episode table in report.md.
 
 mod figures;
+mod traces;
 use crate::tables as table;
 
 use crate::commands::race::CheckpointRace;
@@ -50,14 +56,38 @@ pub struct ReportArgs {
     /// Output directory for report.md and the figures [default: RUN_DIR/report].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Also draw the sim-trace figures and episode table of this iteration of a stage (N of
+    /// `STAGE/training-simtrace/N-iteration.csv`), besides each stage's last; repeatable.
+    #[arg(long, value_name = "STAGE:ITERATION", value_parser = parse_analyse)]
+    analyse: Vec<(String, u64)>,
+}
+
+/// `STAGE:ITERATION` of `--analyse` (the stage is everything before the last colon).
+fn parse_analyse(s: &str) -> Result<(String, u64), String> {
+    let (stage, iteration) = s
+        .rsplit_once(':')
+        .ok_or_else(|| format!("{s:?}: expected STAGE:ITERATION, e.g. tt_wide:12"))?;
+    if stage.is_empty() {
+        return Err(format!("{s:?}: no stage before the colon"));
+    }
+    let iteration = iteration
+        .parse()
+        .map_err(|_| format!("{s:?}: the iteration {iteration:?} is not a whole number ≥ 0"))?;
+    Ok((stage.to_string(), iteration))
+}
+
+/// What `racer report` draws besides the default figures.
+#[derive(Debug, Clone, Default)]
+pub struct ReportOptions {
+    /// `(stage, iteration)` pairs whose sim-traces are analysed besides each stage's last.
+    pub analyse: Vec<(String, u64)>,
 }
 
 /// Runs `racer report`.
 pub fn run(args: ReportArgs) -> anyhow::Result<()> {
-    let md = match &args.out {
-        Some(out) => write_report_to(&args.run_dir, out)?,
-        None => write_report(&args.run_dir)?,
-    };
+    let out = args.out.clone().unwrap_or_else(|| args.run_dir.join("report"));
+    let options = ReportOptions { analyse: args.analyse };
+    let md = write_report_with(&args.run_dir, &out, &options)?;
     println!("wrote {}", md.display());
     Ok(())
 }
@@ -593,12 +623,228 @@ fn training_table(stages: &[Stage]) -> String {
     t
 }
 
+/// The stages whose sim-traces the report looks at: those with a progress.csv in report
+/// order, then other folders of `run_dir` holding a `training-simtrace/` (sorted).
+fn trace_stages(run_dir: &Path, stages: &[Stage]) -> Vec<String> {
+    let mut names: Vec<String> = stages.iter().map(|s| s.name.clone()).collect();
+    let mut others = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(run_dir) {
+        for e in rd.flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if !names.contains(&name)
+                && name != "eval"
+                && name != "report"
+                && e.path().join(crate::simtrace::TRAINING_SIMTRACE).is_dir()
+            {
+                others.push(name);
+            }
+        }
+    }
+    others.sort();
+    names.extend(others);
+    names
+}
+
+/// File stem of one sim-trace figure.
+pub fn trace_figure_stem(stage: &str, iteration: u64, what: &str) -> String {
+    format!("simtrace_{stage}_iter{iteration}_{what}")
+}
+
+/// The figure stems of one analysed iteration, in the order the report shows them, with
+/// their captions.
+const TRACE_FIGURES: [(&str, &str); 4] = [
+    (
+        "track_reward",
+        "the track with every step of every episode at the car's position, coloured by the step's reward \
+         (dots: steps, lines: the path between them)",
+    ),
+    (
+        "track_speed",
+        "the same paths coloured by the speed driven (distance from the previous row over the simulated \
+         time since it, as the analysis notebooks compute it)",
+    ),
+    (
+        "waypoints",
+        "(a) mean reward per step and (b) steps recorded at each waypoint (the closest waypoint ahead of \
+         the car, numbered on the forward track also for episodes driven the other way)",
+    ),
+    (
+        "actions",
+        "how often each action was taken (continuous actions: counts per steering × speed bin)",
+    ),
+];
+
+/// The per-episode table of an analysed iteration (the notebooks' `simulation_agg` columns).
+fn episode_table(a: &crate::analysis::IterationAnalysis) -> String {
+    let mut t = String::from(
+        "| Episode | Direction | Start waypoint | Steps | Progress (%) | Time (s) | Distance (m) | \
+         Mean speed (m/s) | Reward | Ended |\n|---:|---|---:|---:|---:|---:|---:|---:|---:|---|\n",
+    );
+    for e in &a.episodes {
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {} |",
+            e.episode,
+            if e.reversed { "reversed" } else { "forward" },
+            e.start_at,
+            e.steps,
+            e.progress,
+            e.time_s,
+            e.distance_m,
+            e.mean_speed,
+            e.reward,
+            e.status
+        );
+    }
+    t
+}
+
+/// The sim-trace analysis of each stage's last iteration with an episode and of the
+/// iterations `--analyse` names: four PNGs and the per-episode table each.
+fn sim_trace_section(
+    run_dir: &Path,
+    out: &Path,
+    stages: &[Stage],
+    options: &ReportOptions,
+    md: &mut String,
+    missing: &mut Vec<String>,
+) -> anyhow::Result<()> {
+    use crate::analysis;
+    let names = trace_stages(run_dir, stages);
+    for (stage, iteration) in &options.analyse {
+        let dir = run_dir.join(stage);
+        if !dir.is_dir() {
+            anyhow::bail!(
+                "--analyse {stage}:{iteration}: no stage folder {} (stages: {})",
+                dir.display(),
+                if names.is_empty() {
+                    "none".to_string()
+                } else {
+                    names.join(", ")
+                }
+            );
+        }
+    }
+    let mut wanted: Vec<(String, u64)> = Vec::new();
+    let mut tracks: Vec<(String, racer_sim::track::Track)> = Vec::new();
+    let mut with_traces = names.clone();
+    for (stage, _) in &options.analyse {
+        if !with_traces.contains(stage) {
+            with_traces.push(stage.clone());
+        }
+    }
+    for name in &with_traces {
+        let dir = run_dir.join(name);
+        let iterations = analysis::trace_iterations(&dir)?;
+        let asked: Vec<u64> = options
+            .analyse
+            .iter()
+            .filter(|(s, _)| s == name)
+            .map(|(_, i)| *i)
+            .collect();
+        if iterations.is_empty() && asked.is_empty() {
+            missing.push(format!(
+                "stage `{name}`: no `{}` files (written by training unless `training_simtrace = false`); \
+                 no sim-trace figures.",
+                rel(
+                    run_dir,
+                    &dir.join(crate::simtrace::TRAINING_SIMTRACE).join("N-iteration.csv")
+                )
+            ));
+            continue;
+        }
+        // A track that does not load (a custom track file named relative to somewhere else)
+        // costs the stage its default figures, not the report; one asked for is an error.
+        match analysis::stage_track(&dir) {
+            Ok(track) => tracks.push((name.clone(), track)),
+            Err(e) if asked.is_empty() => {
+                missing.push(format!(
+                    "stage `{name}`: its track is unknown ({e:#}); no sim-trace figures."
+                ));
+                continue;
+            }
+            Err(e) => return Err(e.context(format!("--analyse {name}:{}", asked[0]))),
+        }
+        match analysis::last_iteration_with_episodes(&dir)? {
+            Some(i) => wanted.push((name.clone(), i)),
+            None if asked.is_empty() => missing.push(format!(
+                "stage `{name}`: no trace file holds an episode; no sim-trace figures."
+            )),
+            None => {}
+        }
+        for i in asked {
+            if !wanted.contains(&(name.clone(), i)) {
+                wanted.push((name.clone(), i));
+            }
+        }
+    }
+    if wanted.is_empty() {
+        return Ok(());
+    }
+    md.push_str("## Training sim-traces\n\n");
+    md.push_str(
+        "Env 0's episodes as the training wrote them to `<stage>/training-simtrace/<N>-iteration.csv` (N from 0), \
+         drawn as the DeepRacer log-analysis notebooks draw them: each stage's last iteration that ended an \
+         episode, and any named with `racer report --analyse STAGE:ITERATION`. Time: simulated seconds from the \
+         prepare row to the last; steps: rows, the prepare row included; mean speed: distance over time; \
+         reward: the episode's sum; \"reversed\": driven against the track's direction \
+         (`alternate_driving_direction`).\n\n",
+    );
+    for (stage, iteration) in wanted {
+        let dir = run_dir.join(&stage);
+        let track = tracks
+            .iter()
+            .find(|(n, _)| *n == stage)
+            .map(|(_, t)| t.clone())
+            .context("every stage drawn has its track loaded")?;
+        let a = analysis::analyse_on(&dir, iteration, track)
+            .with_context(|| format!("analysing the sim-trace of stage `{stage}`, iteration {iteration}"))?;
+        let s = &a.analysis.summary;
+        let _ = writeln!(md, "### `{stage}`, iteration {iteration} ({})\n", a.analysis.track);
+        let _ = writeln!(
+            md,
+            "Episodes: {}, rows: {}; mean progress {:.1} %; laps completed: {} of {}{}; mean episode reward \
+             {:.2}; mean speed {:.2} m/s. Source: `{}`.\n",
+            s.episodes,
+            s.rows,
+            s.mean_progress,
+            s.completed,
+            s.episodes,
+            s.fastest_lap_s
+                .map_or(String::new(), |t| format!(" (fastest {t:.2} s)")),
+            s.mean_reward,
+            s.mean_speed,
+            rel(run_dir, Path::new(&a.analysis.file)),
+        );
+        for (what, caption) in TRACE_FIGURES {
+            let stem = trace_figure_stem(&stage, iteration, what);
+            let path = out.join(format!("{stem}.png"));
+            match what {
+                "track_reward" => traces::write_track_figure(&path, &a, traces::PathValue::Reward)?,
+                "track_speed" => traces::write_track_figure(&path, &a, traces::PathValue::Speed)?,
+                "waypoints" => traces::write_waypoint_figure(&path, &a)?,
+                _ => traces::write_action_figure(&path, &a)?,
+            }
+            let caption = format!("`{stage}` iteration {iteration}: {caption}.");
+            let _ = writeln!(md, "![{caption}]({stem}.png)\n\n{caption}\n");
+        }
+        md.push_str(&episode_table(&a.analysis));
+        md.push('\n');
+    }
+    Ok(())
+}
+
 fn embed(md: &mut String, stem: &str, caption: &str) {
     let _ = writeln!(md, "![{caption}]({stem}.png)\n\n{caption} ([SVG]({stem}.svg))\n");
 }
 
 /// Writes report.md and the figures of `run_dir` into `out`; returns the path of report.md.
 pub fn write_report_to(run_dir: &Path, out: &Path) -> anyhow::Result<PathBuf> {
+    write_report_with(run_dir, out, &ReportOptions::default())
+}
+
+/// [`write_report_to`] with the options of `racer report`.
+pub fn write_report_with(run_dir: &Path, out: &Path, options: &ReportOptions) -> anyhow::Result<PathBuf> {
     if !run_dir.is_dir() {
         anyhow::bail!("run directory {} does not exist", run_dir.display());
     }
@@ -801,6 +1047,8 @@ pub fn write_report_to(run_dir: &Path, out: &Path) -> anyhow::Result<PathBuf> {
         md.push_str(&training_table(&stages));
         md.push('\n');
     }
+
+    sim_trace_section(run_dir, out, &stages, options, &mut md, &mut missing)?;
 
     md.push_str("## Missing inputs\n\n");
     if missing.is_empty() {
@@ -1050,6 +1298,20 @@ mod tests {
             assert!(md.contains(row), "report.md lacks {row:?}:\n{md}");
         }
         let _ = std::fs::remove_dir_all(run);
+    }
+
+    #[test]
+    fn analyse_argument_is_stage_colon_iteration() {
+        assert_eq!(parse_analyse("tt_wide:12"), Ok(("tt_wide".into(), 12)));
+        // The stage is everything before the last colon.
+        assert_eq!(parse_analyse("a:b:3"), Ok(("a:b".into(), 3)));
+        for bad in ["tt_wide", ":3", "tt_wide:", "tt_wide:-1", "tt_wide:x"] {
+            assert!(parse_analyse(bad).is_err(), "{bad}");
+        }
+        assert_eq!(
+            trace_figure_stem("tt_wide", 7, "actions"),
+            "simtrace_tt_wide_iter7_actions"
+        );
     }
 
     #[test]

@@ -152,7 +152,7 @@ pub fn fmt_steps(v: f64) -> String {
     }
 }
 
-fn fmt_value(v: f64) -> String {
+pub fn fmt_value(v: f64) -> String {
     let a = v.abs();
     // Whole numbers as such (resets, counts: "5", not "5.00"); else enough decimals that
     // neighbouring ticks differ (10.5 is not "10").
