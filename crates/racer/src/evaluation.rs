@@ -15,9 +15,14 @@
 //! (simulated seconds), each with a percentile-bootstrap 95 % interval (10 000 resamples,
 //! seeded), and the project criterion (5 consecutive episodes at 100 % progress, in episode
 //! order).
+//!
+//! Each cell's episodes also go to an evaluation sim-trace in DeepRacer-for-Cloud's layout
+//! ([`crate::simtrace::EvaluationTraces`]): the rows of each env's episode, recorded by the
+//! same observer that reads its result ([`EpisodeResults`]), episode k being trial k.
 
 use crate::experiment::{Experiment, Origin};
 use crate::results::{EpisodeResult, Estimate, EvalCell, EvalResults};
+use crate::simtrace::EvaluationTraces;
 use crate::stats::{bootstrap_mean, consecutive_completions, RESAMPLES};
 use anyhow::Context;
 use racer_rl::checkpoint::LoadedPolicy;
@@ -25,14 +30,25 @@ use racer_rl::eval::PolicyDriver;
 use racer_sim::config::EnvConfig;
 use racer_sim::env::EnvShared;
 use racer_sim::episode::EpisodeStatus;
-use racer_sim::episodes::{run_episodes, AtEpisodeEnd, EpisodePlan, Observer, ObserverError};
+use racer_sim::episodes::{run_episodes, AtEpisodeEnd, Driver, EpisodePlan, Observer, ObserverError};
 use racer_sim::scenario::{evaluation_config, evaluation_env, EvalProtocol, RaceType, Venue};
+use racer_sim::trace::TraceRow;
 use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::{EpisodeSummary, ObsBatch};
+use racer_sim::vector::{Actions, EpisodeSummary, ObsBatch};
+use std::cell::RefCell;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 
 /// The three tracks of the project.
 pub use racer_sim::scenario::PAPER_TRACKS as TRACKS;
+
+/// An evaluation's episodes, in env order (env k starting at k/N of the lap).
+pub struct Evaluation {
+    pub episodes: Vec<EpisodeResult>,
+    /// When asked for: each episode's sim-trace rows (its prepare row, then one per step,
+    /// `tstamp` from its own start), in the same order.
+    pub traces: Vec<Vec<TraceRow<'static>>>,
+}
 
 /// A trained agent ready to evaluate: its network and the env settings it was trained with.
 pub struct Agent {
@@ -44,14 +60,78 @@ pub struct Agent {
 }
 
 /// Turns each counted episode of an evaluation into an [`EpisodeResult`], read off the env
-/// that holds its final state.
+/// that holds its final state, and with `trace` records every env's sim-trace rows.
 struct EpisodeResults<F: FnMut(&EpisodeResult)> {
     /// (env index, its episode).
     results: Vec<(usize, EpisodeResult)>,
     on_episode: F,
+    trace: Option<TraceRecorder>,
+}
+
+/// The sim-trace rows of each env's one episode, as the simapp writes them: the `prepare`
+/// row at the reset, then one row per step until the step that ends it (the env then holds
+/// its final state, auto-reset being off). Read off the envs between steps, so the stepping
+/// threads do nothing more; the cost is one row (a copy of the env's figures) per env step.
+struct TraceRecorder {
+    rows: Vec<Vec<TraceRow<'static>>>,
+    /// `running[i]`: env i's episode has not ended yet.
+    running: Vec<bool>,
+    /// The discrete actions of the step just taken ([`ActionTap`]).
+    actions: Rc<RefCell<Vec<i64>>>,
+}
+
+/// Passes a driver's actions on and keeps the discrete indices for the trace's `action`
+/// column (an observer sees the envs, not what the driver chose; a continuous action is −1,
+/// as in the training traces).
+struct ActionTap<'a> {
+    inner: &'a mut dyn Driver,
+    actions: Rc<RefCell<Vec<i64>>>,
+}
+
+impl Driver for ActionTap<'_> {
+    fn act(&mut self, obs: &ObsBatch) -> Actions<'_> {
+        let actions = self.inner.act(obs);
+        let mut kept = self.actions.borrow_mut();
+        kept.clear();
+        if let Actions::Discrete(a) = &actions {
+            kept.extend_from_slice(a);
+        }
+        actions
+    }
+    fn episodes_ended(&mut self, done: &[bool]) {
+        self.inner.episodes_ended(done);
+    }
 }
 
 impl<F: FnMut(&EpisodeResult)> Observer<VecEnv> for EpisodeResults<F> {
+    fn on_reset(&mut self, env: &VecEnv, _obs: &ObsBatch) -> Result<(), ObserverError> {
+        if let Some(t) = self.trace.as_mut() {
+            t.rows = env.envs().iter().map(|e| vec![e.trace_row(-1, false, 0.0)]).collect();
+            t.running = vec![true; env.envs().len()];
+        }
+        Ok(())
+    }
+
+    fn on_step(&mut self, env: &VecEnv) -> Result<(), ObserverError> {
+        let Some(t) = self.trace.as_mut() else { return Ok(()) };
+        let actions = t.actions.borrow();
+        let finished = &env.batch().finished;
+        for (i, e) in env.envs().iter().enumerate() {
+            if !t.running[i] {
+                continue;
+            }
+            let done = finished.iter().any(|f| f.env_index == i);
+            if done && env.is_running(i) {
+                // Auto-reset on: the env already shows its next episode's start.
+                return Err("an evaluation sim-trace needs one episode per env (auto-reset off)".into());
+            }
+            let action = actions.get(i).copied().unwrap_or(-1);
+            t.rows[i].push(e.trace_row(action, done, 0.0));
+            t.running[i] = !done;
+        }
+        Ok(())
+    }
+
     fn on_episode_end(
         &mut self,
         env: &mut VecEnv,
@@ -99,25 +179,44 @@ impl Agent {
 
     /// Runs one evaluation of `protocol` at `venue` (racer-sim's scenario layer and episode
     /// runner); `on_episode` is called as each episode ends. Results are in env order, env k
-    /// starting at k/N of the lap: the order the project criterion reads them in.
+    /// starting at k/N of the lap: the order the project criterion reads them in. With
+    /// `trace`, each episode's sim-trace rows come with them.
     pub fn evaluate(
         &self,
         venue: &Venue<'_>,
         protocol: &EvalProtocol,
+        trace: bool,
         on_episode: impl FnMut(&EpisodeResult),
-    ) -> anyhow::Result<Vec<EpisodeResult>> {
+    ) -> anyhow::Result<Evaluation> {
         let cfg = evaluation_config(&self.env, venue, protocol);
         let mut env = evaluation_env(self.env_for(&cfg, "evaluation")?, protocol, None);
-        let mut driver = PolicyDriver::new(&self.policy.policy, self.policy.device, true, protocol.seed);
+        let mut policy = PolicyDriver::new(&self.policy.policy, self.policy.device, true, protocol.seed);
+        let actions = Rc::new(RefCell::new(Vec::new()));
+        let mut driver = ActionTap {
+            inner: &mut policy,
+            actions: Rc::clone(&actions),
+        };
         let mut observer = EpisodeResults {
             results: Vec::with_capacity(protocol.episodes),
             on_episode,
+            trace: trace.then(|| TraceRecorder {
+                rows: Vec::new(),
+                running: Vec::new(),
+                actions,
+            }),
         };
         let plan = EpisodePlan::new(protocol.episodes.max(1), protocol.seed);
         run_episodes(&mut env, &mut driver, &plan, &mut observer)?;
         let mut results = observer.results;
         results.sort_by_key(|(k, _)| *k);
-        Ok(results.into_iter().map(|(_, r)| r).collect())
+        let traces = match observer.trace {
+            Some(mut t) => results.iter().map(|(k, _)| std::mem::take(&mut t.rows[*k])).collect(),
+            None => Vec::new(),
+        };
+        Ok(Evaluation {
+            episodes: results.into_iter().map(|(_, r)| r).collect(),
+            traces,
+        })
     }
 }
 
@@ -376,20 +475,21 @@ pub fn episode_bar(total: u64, prefix: String) -> indicatif::ProgressBar {
 }
 
 /// Evaluates one cell (`protocol` on `track` with `race`) with a progress bar; returns the
-/// cell.
+/// cell. With `traces`, its sim-trace goes there as one evaluation folder.
 pub fn eval_cell(
     agent: &Agent,
     race: RaceType,
     track: &str,
     native: bool,
     protocol: &EvalProtocol,
+    traces: Option<&mut EvaluationTraces>,
 ) -> anyhow::Result<EvalCell> {
     let pb = episode_bar(
         protocol.episodes as u64,
         format!("eval {} {} {}", agent.name, race, track),
     );
     let (mut done, mut completed, mut prog) = (0usize, 0usize, 0.0f64);
-    let eps = agent.evaluate(&Venue::Track { track, race }, protocol, |e| {
+    let evaluation = agent.evaluate(&Venue::Track { track, race }, protocol, traces.is_some(), |e| {
         done += 1;
         completed += e.completed as usize;
         prog += e.progress;
@@ -397,7 +497,23 @@ pub fn eval_cell(
         pb.inc(1);
     })?;
     pb.finish_and_clear();
-    let cell = make_cell(&agent.name, race, track, native, eps, protocol.seed);
+    let cell = make_cell(&agent.name, race, track, native, evaluation.episodes, protocol.seed);
+    let written = match traces {
+        Some(traces) => {
+            let about = serde_json::json!({
+                "agent": cell.agent,
+                "checkpoint": agent.checkpoint.display().to_string(),
+                "scenario": cell.scenario,
+                "track": cell.track,
+                "native": native,
+                "episodes": protocol.episodes,
+                "seed": protocol.seed,
+                "max_steps": protocol.max_steps,
+            });
+            Some(traces.write(evaluation.traces, &about)?)
+        }
+        None => None,
+    };
     let line = format!(
         "eval {:<10} {:<16} {:<18} compl {:.2} prog {:.1}% lap {}{}",
         cell.agent,
@@ -409,6 +525,9 @@ pub fn eval_cell(
         if cell.criterion_met { " (criterion met)" } else { "" }
     );
     println!("{line}");
+    if let Some(path) = written {
+        println!("     sim-trace {}", path.display());
+    }
     Ok(cell)
 }
 

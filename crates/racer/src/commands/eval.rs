@@ -2,6 +2,7 @@
 
 use crate::evaluation::{eval_cell, write_results};
 use crate::results::EvalResults;
+use crate::simtrace::EvaluationTraces;
 use racer_sim::scenario::EvalProtocol;
 use std::path::PathBuf;
 
@@ -10,7 +11,11 @@ use std::path::PathBuf;
 /// placed from a fixed seed, at most 100 000 steps per episode. Reports completion rate,
 /// mean progress and mean lap time (completed episodes, simulated s) with bootstrap 95 %
 /// intervals, and the project criterion (5 consecutive 100 % episodes). Writes
-/// results.json and results.md into --out.
+/// results.json and results.md into --out, and each track's sim-trace as DeepRacer-for-Cloud
+/// writes an evaluation's: --out/evaluation-<YYYYMMDDHHMMSS>/evaluation-simtrace/0-iteration.csv
+/// (episode k = trial k), with --out/model/model_metadata.json, so deepracer-utils'
+/// `DeepRacerLog(OUT).load_evaluation_trace()` loads them (one `stream` per track). A new
+/// evaluation into the same --out replaces the sim-traces of the previous one.
 #[derive(clap::Args)]
 pub struct EvalArgs {
     /// A checkpoint JSON (`…/checkpoints/iter_NNNNNN.json`).
@@ -39,6 +44,9 @@ pub struct EvalArgs {
     /// Output directory (default: CHECKPOINT without .json, plus `_eval`, beside it).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Write no sim-traces (results.json and results.md only).
+    #[arg(long)]
+    no_simtrace: bool,
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
@@ -65,11 +73,6 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let race_type = args.race.race_type;
     crate::experiment::check_tracks(&args.track, |_, t| format!("--track {t:?}"))?;
     let protocol = EvalProtocol::final_eval(args.episodes, args.seed, args.max_steps);
-    let mut cells = Vec::with_capacity(args.track.len());
-    for track in &args.track {
-        let native = agent.env.race_type() == race_type && agent.env.world_name == *track;
-        cells.push(eval_cell(&agent, race_type, track, native, &protocol)?);
-    }
     let out = args.out.unwrap_or_else(|| {
         let stem = args
             .checkpoint
@@ -78,6 +81,17 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             .unwrap_or("checkpoint");
         args.checkpoint.with_file_name(format!("{stem}_eval"))
     });
+    // Before the episodes: an output directory that cannot be written fails now.
+    let mut traces = if args.no_simtrace {
+        None
+    } else {
+        Some(EvaluationTraces::open(&out, &agent.env.model_metadata())?)
+    };
+    let mut cells = Vec::with_capacity(args.track.len());
+    for track in &args.track {
+        let native = agent.env.race_type() == race_type && agent.env.world_name == *track;
+        cells.push(eval_cell(&agent, race_type, track, native, &protocol, traces.as_mut())?);
+    }
     let results = EvalResults {
         checkpoints: vec![(name, args.checkpoint.display().to_string())],
         cells,

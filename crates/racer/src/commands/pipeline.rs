@@ -148,7 +148,12 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs the evaluation matrix of [`plan`] over the stages' final checkpoints.
+/// Runs the evaluation matrix of [`plan`] over the stages' final checkpoints. Each agent's
+/// cells also leave their sim-traces in OUT_DIR/eval/<agent>/, a DeepRacer-for-Cloud model
+/// folder with one `evaluation-<YYYYMMDDHHMMSS>/` per cell (scenario and track in its
+/// `racer-evaluation.json`): `DeepRacerLog("OUT_DIR/eval/<agent>").load_evaluation_trace()`
+/// loads them all, one `stream` per cell, as a DRfC user's evaluations of one model. A
+/// resumed run's evaluation replaces the folders an interrupted one left.
 pub fn final_evaluation(m: &Manifest, finals: &[(String, PathBuf)]) -> anyhow::Result<EvalResults> {
     let cells = plan(m);
     let protocol = EvalProtocol::final_eval(m.final_eval_episodes, m.final_eval_seed, m.final_eval_max_steps);
@@ -158,13 +163,20 @@ pub fn final_evaluation(m: &Manifest, finals: &[(String, PathBuf)]) -> anyhow::R
             continue;
         }
         let agent = Agent::load(name, ck, None)?;
+        let mut traces =
+            crate::simtrace::EvaluationTraces::open(&m.out_dir.join("eval").join(name), &agent.env.model_metadata())?;
         results
             .checkpoints
             .push((name.clone(), agent.checkpoint.display().to_string()));
         for c in cells.iter().filter(|c| &c.agent == name) {
-            results
-                .cells
-                .push(eval_cell(&agent, c.race, &c.track, c.native, &protocol)?);
+            results.cells.push(eval_cell(
+                &agent,
+                c.race,
+                &c.track,
+                c.native,
+                &protocol,
+                Some(&mut traces),
+            )?);
             racer_rl::fault::kill_point("final_evaluation");
         }
     }
