@@ -11,8 +11,15 @@
 #
 # Idempotent: the dependencies install once (a stamp file); the racer wheel is rebuilt and
 # reinstalled every run, so the venv always holds the working tree's code.
+#
+#   --deps  only the venv and its dependencies, not the racer wheels: scripts/test.sh runs
+#           this in the background while cargo builds and tests (it is mostly downloads).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+DEPS_ONLY=false
+if [[ "${1:-}" == "--deps" ]]; then
+  DEPS_ONLY=true
+fi
 bash scripts/setup-libtorch.sh
 
 VENV=.deps/venv
@@ -53,6 +60,11 @@ if [[ ! -f "$STAMP" ]]; then
   "$VENV/bin/pip" install --quiet --disable-pip-version-check --no-deps stable-baselines3==2.9.2
   "$VENV/bin/python" -c "import torch, stable_baselines3, gymnasium" >&2
   touch "$STAMP"
+fi
+
+if $DEPS_ONLY; then
+  echo "setup-python: dependencies done ($VENV)" >&2
+  exit 0
 fi
 
 echo "setup-python: building the racer wheels ..." >&2

@@ -71,7 +71,7 @@ impl TraceRow<'_> {
 /// has ended ([`SimTrace::take_finished`]), so a file holds whole episodes. Numbering the
 /// episodes is the writer's: it knows which file they go to.
 ///
-/// [`crate::VecEnv::trace_env`] fills it from the env it steps; the caller drains it at each
+/// A [`crate::VecEnv`] fills it as a tap of the env it steps ([`crate::VecEnv::tap_env`]); the caller drains it at each
 /// iteration's end and calls [`SimTrace::cut`] when it drops the env mid-episode (a new env
 /// after a checkpoint).
 #[derive(Debug, Clone, Default)]
@@ -153,6 +153,15 @@ pub fn to_csv(rows: &[TraceRow<'_>]) -> Vec<u8> {
         row.write(&mut out).expect("writing to a Vec cannot fail");
     }
     out
+}
+
+impl crate::vec_env::EnvTap for SimTrace {
+    fn episode_started(&mut self, env: &crate::env::RacerEnv, _obs: crate::vec_env::EnvObs<'_>) {
+        self.start(env.trace_row(-1, false, 0.0));
+    }
+    fn stepped(&mut self, env: &crate::env::RacerEnv, action: i64, done: bool, _obs: crate::vec_env::EnvObs<'_>) {
+        self.step(env.trace_row(action, done, 0.0));
+    }
 }
 
 #[cfg(test)]

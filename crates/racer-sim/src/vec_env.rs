@@ -9,7 +9,6 @@
 use crate::action::Command;
 use crate::config::EnvConfig;
 use crate::env::{EnvBuildError, EnvShared, RacerEnv};
-use crate::trace::SimTrace;
 use crate::vector::{
     check_action_batch, ActionSpec, Actions, EnvError, EpisodeSummary, ObsBatch, ObsSpec, StepBatch, VectorEnv,
 };
@@ -28,22 +27,44 @@ pub struct VecEnv {
     /// `running[i]`: env i is stepped. Only auto-reset off clears it (an ended episode holds
     /// its final state); a reset sets it again.
     running: Vec<bool>,
-    /// The env whose steps go into a sim trace ([`VecEnv::trace_env`]).
-    trace: Option<TracedEnv>,
+    /// The envs whose steps are seen from inside the step ([`VecEnv::tap_env`]).
+    taps: Vec<TappedEnv>,
 }
 
-/// One env's sim trace, shared with whoever writes it out.
-struct TracedEnv {
+/// One env's row of a batch's observation buffers.
+#[derive(Debug, Clone, Copy)]
+pub struct EnvObs<'a> {
+    pub f32_data: &'a [f32],
+    pub u8_data: &'a [u8],
+}
+
+/// Sees one env of a [`VecEnv`] from inside its step, so that what it records needs no
+/// second simulator and no copy of the batch: a sim trace ([`crate::trace::SimTrace`]), a
+/// live view's frames. Called on the stepping thread, after the env's reward, in env order:
+/// keep it cheap (the step waits for it).
+pub trait EnvTap: Send {
+    /// A new episode began in `env` (a reset, or an auto-reset in the same step);
+    /// `obs` is its first observation.
+    fn episode_started(&mut self, env: &RacerEnv, obs: EnvObs<'_>);
+    /// `env` took a step: `action` is the discrete action index (−1: a continuous action or
+    /// a scripted command), `done` that the episode ended at it, `obs` the step's
+    /// observation (the episode's last, before any auto-reset).
+    fn stepped(&mut self, env: &RacerEnv, action: i64, done: bool, obs: EnvObs<'_>);
+}
+
+/// A tap and the env it sees.
+struct TappedEnv {
     env: usize,
     /// The discrete action of its last step (−1: continuous, or a scripted command).
     action: i64,
-    sink: Arc<Mutex<SimTrace>>,
+    tap: Arc<Mutex<dyn EnvTap>>,
 }
 
-impl TracedEnv {
-    fn sink(&self) -> std::sync::MutexGuard<'_, SimTrace> {
-        // A panic while holding the lock leaves rows, not broken invariants: keep going.
-        self.sink.lock().unwrap_or_else(|e| e.into_inner())
+impl TappedEnv {
+    fn tap(&self) -> std::sync::MutexGuard<'_, dyn EnvTap + 'static> {
+        // A panic while holding the lock leaves a tap's records, not broken invariants:
+        // keep going.
+        self.tap.lock().unwrap_or_else(|e| e.into_inner())
     }
 }
 
@@ -108,23 +129,31 @@ impl VecEnv {
             pool,
             threads,
             autoreset: true,
-            trace: None,
+            taps: Vec::new(),
         }
     }
 
-    /// Records env `env`'s episodes into `sink` from now on (its `prepare` row at each reset,
-    /// then one row per step), as `racer train` writes `training-simtrace/`. Only one env is
-    /// traced: the simapp's worker traces the one car it runs, and a log tool expects one
-    /// episode at a time per worker. The cost is one row per step of that env.
-    pub fn trace_env(&mut self, env: usize, sink: Arc<Mutex<SimTrace>>) {
-        assert!(env < self.envs.len(), "trace_env: env {env} of {}", self.envs.len());
-        self.trace = Some(TracedEnv { env, action: -1, sink });
+    /// Lets `tap` see env `env` from now on: each episode's start and every step. With a
+    /// [`crate::trace::SimTrace`] this records the env's sim trace (its `prepare` row at each
+    /// reset, then one row per step), as `racer train` writes `training-simtrace/`; the live
+    /// view taps the same env for its frames. Several taps may see one env.
+    pub fn tap_env(&mut self, env: usize, tap: Arc<Mutex<dyn EnvTap>>) {
+        assert!(env < self.envs.len(), "tap_env: env {env} of {}", self.envs.len());
+        self.taps.push(TappedEnv { env, action: -1, tap });
     }
 
-    /// After env `i` was reset: its `prepare` row, when it is the traced env.
-    fn trace_reset(&self, i: usize) {
-        if let Some(t) = self.trace.as_ref().filter(|t| t.env == i) {
-            t.sink().start(self.envs[i].trace_row(-1, false, 0.0));
+    /// After env `i` was reset: tell its taps.
+    fn tap_reset(&self, i: usize) {
+        let (fl, ul) = (self.batch.obs.f32_len, self.batch.obs.u8_len);
+        let obs = &self.batch.obs;
+        for t in self.taps.iter().filter(|t| t.env == i) {
+            t.tap().episode_started(
+                &self.envs[i],
+                EnvObs {
+                    f32_data: &obs.f32_data[i * fl..(i + 1) * fl],
+                    u8_data: &obs.u8_data[i * ul..(i + 1) * ul],
+                },
+            );
         }
     }
 
@@ -167,7 +196,7 @@ impl VecEnv {
             &mut obs.f32_data[i * fl..(i + 1) * fl],
             &mut obs.u8_data[i * ul..(i + 1) * ul],
         );
-        self.trace_reset(i);
+        self.tap_reset(i);
     }
 
     /// Mutable access to the envs (probing poses).
@@ -184,7 +213,7 @@ impl VecEnv {
     pub fn step_commands(&mut self, commands: &[Command]) -> Result<&StepBatch, EnvError> {
         assert_eq!(commands.len(), self.envs.len(), "one command per env");
         self.commands.copy_from_slice(commands);
-        if let Some(t) = self.trace.as_mut() {
+        for t in &mut self.taps {
             t.action = -1;
         }
         self.run_step()?;
@@ -201,7 +230,7 @@ impl VecEnv {
                 reason: e.to_string(),
             })?;
         }
-        if let Some(t) = self.trace.as_mut() {
+        for t in &mut self.taps {
             t.action = match actions {
                 Actions::Discrete(a) => a[t.env],
                 Actions::Continuous(_) => -1,
@@ -249,9 +278,13 @@ impl VecEnv {
             b.rewards[k] = out.reward as f32;
             b.terminated[k] = out.terminated();
             b.truncated[k] = out.truncated();
-            let traced = self.trace.as_ref().filter(|t| t.env == k);
-            if let Some(t) = traced {
-                t.sink().step(env.trace_row(t.action, out.status.is_done(), 0.0));
+            let taps = || self.taps.iter().filter(move |t| t.env == k);
+            for t in taps() {
+                let obs = EnvObs {
+                    f32_data: &b.obs.f32_data[k * fl..(k + 1) * fl],
+                    u8_data: &b.obs.u8_data[k * ul..(k + 1) * ul],
+                };
+                t.tap().stepped(env, t.action, out.status.is_done(), obs);
             }
             if out.status.is_done() {
                 b.finished.push(EpisodeSummary {
@@ -269,8 +302,12 @@ impl VecEnv {
                 b.final_obs.u8_data[k * ul..(k + 1) * ul].copy_from_slice(ou);
                 if self.autoreset {
                     env.reset(of, ou);
-                    if let Some(t) = traced {
-                        t.sink().start(env.trace_row(-1, false, 0.0));
+                    for t in taps() {
+                        let obs = EnvObs {
+                            f32_data: of,
+                            u8_data: ou,
+                        };
+                        t.tap().episode_started(env, obs);
                     }
                 } else {
                     self.running[k] = false;
@@ -355,8 +392,9 @@ impl VectorEnv for VecEnv {
         self.batch.truncated.fill(false);
         self.batch.finished.clear();
         self.running.fill(true);
-        if let Some(i) = self.trace.as_ref().map(|t| t.env) {
-            self.trace_reset(i);
+        let tapped: Vec<usize> = self.taps.iter().map(|t| t.env).collect();
+        for i in tapped {
+            self.tap_reset(i);
         }
         &self.batch.obs
     }

@@ -212,7 +212,7 @@ fn the_traced_env_writes_whole_episodes_each_opening_with_prepare() {
     };
     let mut env = VecEnv::new(&cfg, 3, 7, Some(2)).unwrap();
     let sink = Arc::new(Mutex::new(SimTrace::default()));
-    env.trace_env(1, Arc::clone(&sink));
+    env.tap_env(1, Arc::clone(&sink) as _);
     env.reset(7);
     let mut ended = 0;
     let mut steps_of_env1 = 0;
@@ -261,4 +261,61 @@ fn the_traced_env_writes_whole_episodes_each_opening_with_prepare() {
     };
     let traced_steps = episodes.iter().chain(&open).map(|rows| rows.len() - 1).sum::<usize>();
     assert_eq!(traced_steps, steps_of_env1);
+}
+
+#[test]
+fn a_tap_sees_its_envs_observations_as_the_batch_holds_them() {
+    use racer_sim::env::RacerEnv;
+    use racer_sim::vec_env::{EnvObs, EnvTap};
+    use std::sync::{Arc, Mutex};
+    /// Copies what it is shown, so the test can compare it with the batch.
+    #[derive(Default)]
+    struct Copy {
+        starts: Vec<(Vec<f32>, Vec<u8>)>,
+        steps: Vec<(i64, bool, Vec<f32>, Vec<u8>)>,
+    }
+    impl EnvTap for Copy {
+        fn episode_started(&mut self, _env: &RacerEnv, obs: EnvObs<'_>) {
+            self.starts.push((obs.f32_data.to_vec(), obs.u8_data.to_vec()));
+        }
+        fn stepped(&mut self, _env: &RacerEnv, action: i64, done: bool, obs: EnvObs<'_>) {
+            self.steps
+                .push((action, done, obs.f32_data.to_vec(), obs.u8_data.to_vec()));
+        }
+    }
+    let mut cfg = EnvConfig::default();
+    cfg.camera.width = 8;
+    cfg.camera.height = 6;
+    let mut env = VecEnv::new(&cfg, 3, 11, Some(2)).unwrap();
+    let tap = Arc::new(Mutex::new(Copy::default()));
+    env.tap_env(2, Arc::clone(&tap) as _);
+    let (fl, ul) = (env.shared().obs_spec().f32_len, env.shared().obs_spec().u8_len);
+    let row =
+        |b: &racer_sim::vector::ObsBatch| (b.f32_data[2 * fl..3 * fl].to_vec(), b.u8_data[2 * ul..3 * ul].to_vec());
+    let first = row(env.reset(11));
+    assert_eq!(tap.lock().unwrap().starts, vec![first]);
+    let mut ends = 0;
+    for t in 0..200usize {
+        let actions = [2, 2, if t % 3 == 0 { 0 } else { 4 }];
+        let b = env.step(Actions::Discrete(&actions)).unwrap();
+        let tap = tap.lock().unwrap();
+        let (action, done, f, u) = tap.steps.last().unwrap().clone();
+        assert_eq!(action, actions[2], "step {t}");
+        let ended = b.finished.iter().any(|e| e.env_index == 2);
+        assert_eq!(done, ended, "step {t}");
+        if ended {
+            // The step's own (final) observation, then the new episode's first.
+            ends += 1;
+            assert_eq!((f, u), row(&b.final_obs), "step {t}");
+            assert_eq!(tap.starts.last().unwrap(), &row(&b.obs), "step {t}");
+        } else {
+            assert_eq!((f, u), row(&b.obs), "step {t}");
+        }
+        assert_eq!(tap.starts.len(), 1 + ends, "step {t}");
+    }
+    assert!(
+        ends >= 1,
+        "env 2 must end an episode in 200 steps (it steers hard right)"
+    );
+    assert_eq!(tap.lock().unwrap().steps.len(), 200);
 }

@@ -10,6 +10,7 @@ mod drfc;
 mod evaluation;
 mod experiment;
 mod export;
+mod live;
 mod pictures;
 mod progress;
 mod results;
@@ -18,6 +19,7 @@ mod simtrace;
 mod stats;
 mod tables;
 mod training;
+mod view;
 
 use clap::{Parser, Subcommand};
 use std::ffi::OsString;
@@ -71,6 +73,10 @@ enum Command {
     /// waypoints, direction; `--json` for machine-readable output, `--sheet OUT.png` draws
     /// them all as a grid of top-down thumbnails.
     Tracks(commands::tracks::TracksArgs),
+    /// Serve a local web page of a run directory on 127.0.0.1: the reward graph, a live
+    /// picture of a training env with its cameras and LiDAR, steps/s and ETA, Table 6 and the
+    /// league table, and per-iteration analysis of the training sim-traces.
+    View(view::ViewArgs),
 }
 
 /// Runs the program on `args` (the first one is the program's name, as in `std::env::args`)
@@ -103,6 +109,7 @@ where
         Command::Report(a) => commands::report::run(a),
         Command::Video(a) => commands::video::run(a),
         Command::Tracks(a) => commands::tracks::run(a),
+        Command::View(a) => view::run(a),
     };
     match result {
         Ok(()) => 0,

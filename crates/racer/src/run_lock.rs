@@ -64,6 +64,31 @@ impl RunLock {
     }
 }
 
+/// The PID of the process that holds `dir`'s run lock now, if any: whether a run is
+/// training there, asked without taking the lock (taking it, even for a moment, could make a
+/// run that starts at that moment fail). Read from the kernel's lock table, `/proc/locks`,
+/// so it is right for a holder in this very process too; `None` where that table does not
+/// exist (not Linux) or the lock file does not.
+pub fn holder(dir: &Path) -> Option<u32> {
+    use std::os::unix::fs::MetadataExt;
+    let meta = std::fs::metadata(dir.join(LOCK_FILE)).ok()?;
+    let locks = std::fs::read_to_string("/proc/locks").ok()?;
+    let (major, minor) = (libc::major(meta.dev()), libc::minor(meta.dev()));
+    locks.lines().find_map(|line| {
+        // `1: FLOCK  ADVISORY  WRITE 1234 fd:01:5678 0 EOF` (a blocked waiter adds `->`).
+        let f: Vec<&str> = line.split_whitespace().collect();
+        if f.get(1) != Some(&"FLOCK") || f.get(2) == Some(&"->") {
+            return None;
+        }
+        let pid: u32 = f.get(4)?.parse().ok()?;
+        let mut id = f.get(5)?.split(':');
+        let maj = u32::from_str_radix(id.next()?, 16).ok()?;
+        let min = u32::from_str_radix(id.next()?, 16).ok()?;
+        let ino: u64 = id.next()?.parse().ok()?;
+        (maj == major && min == minor && ino == meta.ino()).then_some(pid)
+    })
+}
+
 impl Drop for RunLock {
     fn drop(&mut self) {
         let _ = self.file.unlock();
@@ -93,7 +118,13 @@ mod tests {
             e.contains("is in use by process") && e.contains(&std::process::id().to_string()),
             "{e}"
         );
+        assert_eq!(
+            holder(&dir),
+            Some(std::process::id()),
+            "the kernel's lock table names us"
+        );
         drop(held);
+        assert_eq!(holder(&dir), None, "nobody holds it after the drop");
         assert!(RunLock::acquire(&dir).is_ok(), "released on drop");
         let _ = std::fs::remove_dir_all(dir);
     }

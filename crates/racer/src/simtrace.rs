@@ -106,7 +106,7 @@ impl TrainingTraces {
         })
     }
 
-    /// The trace a [`racer_sim::VecEnv::trace_env`] fills.
+    /// The trace a [`racer_sim::VecEnv::tap_env`] fills.
     pub fn sink(&self) -> Arc<Mutex<SimTrace>> {
         Arc::clone(&self.sink)
     }

@@ -8,7 +8,8 @@
 //! DeepRacer-for-Cloud model folder's names; env 0's episodes in the simapp's sim-trace
 //! columns, N from 0: [`crate::simtrace`]), and `DIR/DONE` (the stage's result: the final
 //! checkpoint's JSON path, or with `final_checkpoint = "best"` the best-evaluated one's),
-//! written atomically last.
+//! written atomically last. While `racer view` watches, `DIR/live/frame.json` holds env 0's
+//! latest frame ([`crate::live`]).
 //!
 //! A warm start (`init_from`) loads weights only, with a fresh Adam and counters at 0 (paper
 //! §4.1), and is recorded as `checkpoints/iter_000000` (the loaded weights, iteration 0).
@@ -26,6 +27,7 @@
 
 use crate::evaluation::write_atomic;
 use crate::experiment::{Experiment, FinalCheckpoint};
+use crate::live::LiveTap;
 use crate::progress::Progress;
 use crate::run_lock::RunLock;
 use crate::simtrace::TrainingTraces;
@@ -37,7 +39,7 @@ use racer_sim::scenario::{evaluation_config, evaluation_env, EvalProtocol, Venue
 use racer_sim::vec_env::VecEnv;
 use racer_sim::vector::VectorEnv;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// Drops metric rows with `time/iterations > iteration` from `progress.csv` and
 /// `progress.jsonl`, and events after `global_step` from the TensorBoard files; returns the
@@ -323,11 +325,23 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         })
         .transpose()?;
     let mut trace_error = None;
+    // `racer view`'s frames, from env 0 (the traced car) while a view watches.
+    let lidar_angles = exp
+        .env
+        .lidar_params()
+        .map(|l| (0..l.beams).map(|i| l.beam_angle(i).to_degrees()).collect())
+        .unwrap_or_default();
+    let live = Arc::new(Mutex::new(LiveTap::new(
+        dir,
+        shared.obs_spec().parts.clone(),
+        lidar_angles,
+    )));
     let mut make_env = || -> Box<dyn VectorEnv> {
         let mut venv = VecEnv::from_track_set(tracks.clone(), exp.num_envs, exp.seed, exp.threads);
         if let Some(traces) = &traces {
-            venv.trace_env(0, traces.sink());
+            venv.tap_env(0, traces.sink());
         }
+        venv.tap_env(0, live.clone());
         Box::new(venv)
     };
     let mut make_eval_env = eval_shared

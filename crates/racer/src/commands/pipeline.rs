@@ -35,6 +35,8 @@ pub struct PipelineArgs {
     /// Skip the final evaluation.
     #[arg(long)]
     no_eval: bool,
+    #[command(flatten)]
+    view: crate::view::ViewFlags,
 }
 
 /// One planned cell of the final evaluation.
@@ -96,6 +98,14 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
         m = m.quick();
     }
     let out = m.out_dir.clone();
+    crate::view::serve_while(&args.view, crate::view::run_dir::RunDir::pipeline(&out), || {
+        run_manifest(&args, &m, &out)
+    })
+}
+
+/// Trains, evaluates and reports manifest `m` into `out`.
+fn run_manifest(args: &PipelineArgs, m: &Manifest, out: &Path) -> anyhow::Result<()> {
+    let out = out.to_path_buf();
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let _lock = crate::run_lock::RunLock::acquire(&out)?;
     for d in [out.clone(), out.join("eval")] {
@@ -123,11 +133,11 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
         finals.push((e.name.clone(), ck));
     }
     if !args.no_eval {
-        let results = final_evaluation(&m, &finals)?;
+        let results = final_evaluation(m, &finals)?;
         let dir = out.join("eval");
         write_results(&dir, &results)?;
         println!("wrote {}/results.json and results.md", dir.display());
-        let races = league_races(&m, &finals, &dir.join("league"))?;
+        let races = league_races(m, &finals, &dir.join("league"))?;
         crate::evaluation::write_atomic(
             &dir.join("league.json"),
             serde_json::to_string_pretty(&races)?.as_bytes(),
@@ -135,7 +145,7 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
         crate::evaluation::write_atomic(&dir.join("league.md"), league_table(&races).as_bytes())?;
         println!("wrote {}/league.json and league.md", dir.display());
         if m.race_checkpoints {
-            let races = checkpoint_races(&m, &dir.join("checkpoint_races"))?;
+            let races = checkpoint_races(m, &dir.join("checkpoint_races"))?;
             crate::evaluation::write_atomic(
                 &dir.join("checkpoint_races.json"),
                 serde_json::to_string_pretty(&races)?.as_bytes(),

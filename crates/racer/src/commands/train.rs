@@ -26,6 +26,8 @@ pub struct TrainArgs {
     /// uninterrupted run). Without it, an OUT that has checkpoints is an error.
     #[arg(long)]
     resume: bool,
+    #[command(flatten)]
+    view: crate::view::ViewFlags,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -49,6 +51,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .as_deref()
         .map(|p| resolve_init_path(Path::new(p)))
         .transpose()?;
-    train_stage(&exp, init.as_deref(), &out, args.resume)?;
+    crate::view::serve_while(&args.view, crate::view::run_dir::RunDir::stage(&out), || {
+        train_stage(&exp, init.as_deref(), &out, args.resume)
+    })?;
     Ok(())
 }

@@ -136,7 +136,7 @@ fn title<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, main: &str, sub: &st
 
 fn heading(a: &Analysed) -> String {
     format!(
-        "`{}`, iteration {} on {}",
+        "{}, iteration {} on {}",
         a.analysis.stage, a.analysis.iteration, a.analysis.track
     )
 }

@@ -1,0 +1,337 @@
+//! `racer view`: a local web page that shows a run while it trains and afterwards — the
+//! console's reward graph with the stage boundaries of a pipeline, a live picture of one
+//! training env (the top-down track with the car, its trail, boxes and bots, beside the
+//! camera images and LiDAR it sees), the stage's iteration, steps, steps/s and ETA, Table 6
+//! and the league table, and an analysis page per stage and iteration drawn from the
+//! training sim-traces.
+//!
+//! The server (axum on a one-thread tokio runtime, bound to 127.0.0.1 only) reads the run
+//! directory at each request ([`run_dir`]) and serves one self-contained page
+//! (`view/page.html`: plain JavaScript and canvas, no build step, nothing fetched from the
+//! internet) that polls it. It shares nothing with a trainer but files: live frames come
+//! from the trainer's own env 0 ([`crate::live`]) while a page watches, so the view can be
+//! started, stopped and opened in any number of browsers without touching the run, and
+//! `racer train --view` / `racer pipeline --view` serve the same page from inside the run.
+
+pub mod run_dir;
+
+use anyhow::Context;
+use axum::extract::{Query, State};
+use axum::http::{header, StatusCode};
+use axum::response::{Html, IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+use run_dir::RunDir;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+/// The page (HTML, CSS and JavaScript in one file).
+const PAGE: &str = include_str!("page.html");
+
+/// DeepRacer-for-Cloud's viewer port (`DR_WEBVIEWER_PORT`).
+pub const DEFAULT_PORT: u16 = 8100;
+
+/// `--view` and `--port` of `racer train` and `racer pipeline`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ViewFlags {
+    /// Serve the live view of this run on http://127.0.0.1:PORT/ while it trains (see
+    /// `racer view --help`).
+    #[arg(long)]
+    pub view: bool,
+    /// The view's port (0: any free port).
+    #[arg(long, default_value_t = DEFAULT_PORT, requires = "view")]
+    pub port: u16,
+}
+
+/// What the page's server knows besides the files.
+struct ViewState {
+    run: RunDir,
+    /// How an in-process run ended (`racer train --view`): the page says so.
+    ended: Mutex<Option<String>>,
+    /// Track outlines by (name, reversed), built once.
+    tracks: Mutex<HashMap<(String, bool), Arc<serde_json::Value>>>,
+}
+
+/// A running view server.
+pub struct ViewServer {
+    state: Arc<ViewState>,
+    url: String,
+}
+
+/// How long `--view` keeps serving after its run ended, so open pages read how it ended.
+const LINGER: std::time::Duration = std::time::Duration::from_secs(4);
+
+impl ViewServer {
+    /// Binds 127.0.0.1:`port` now (a port in use is an error here, before any training
+    /// starts) and serves `run` on a thread of its own until the process ends.
+    pub fn start(run: RunDir, port: u16) -> anyhow::Result<ViewServer> {
+        let listener = std::net::TcpListener::bind(("127.0.0.1", port)).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::AddrInUse {
+                anyhow::anyhow!(
+                    "port {port} on 127.0.0.1 is in use (another `racer view`?): pass --port with \
+                     another number, or --port 0 for any free one"
+                )
+            } else {
+                anyhow::Error::new(e).context(format!("listening on 127.0.0.1:{port}"))
+            }
+        })?;
+        listener.set_nonblocking(true).context("setting up the view's socket")?;
+        let url = format!("http://{}/", listener.local_addr().context("the view's address")?);
+        let state = Arc::new(ViewState {
+            run,
+            ended: Mutex::new(None),
+            tracks: Mutex::new(HashMap::new()),
+        });
+        let app = router(Arc::clone(&state));
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_io()
+            .enable_time()
+            .build()
+            .context("starting the view's runtime")?;
+        std::thread::Builder::new()
+            .name("racer-view".into())
+            .spawn(move || {
+                runtime.block_on(async move {
+                    match tokio::net::TcpListener::from_std(listener) {
+                        Ok(l) => {
+                            if let Err(e) = axum::serve(l, app).await {
+                                eprintln!("racer: the view server stopped: {e}");
+                            }
+                        }
+                        Err(e) => eprintln!("racer: the view server could not start: {e}"),
+                    }
+                })
+            })
+            .context("starting the view's thread")?;
+        Ok(ViewServer { state, url })
+    }
+
+    /// The page's address.
+    pub fn url(&self) -> &str {
+        &self.url
+    }
+
+    /// Records how the run ended (shown on the page) and keeps serving for a moment so
+    /// that open pages read it before the process exits.
+    pub fn finish(&self, outcome: &anyhow::Result<()>) {
+        let text = match outcome {
+            Ok(()) => "finished".to_string(),
+            Err(e) => format!("failed: {e:#}"),
+        };
+        *self.state.ended.lock().unwrap_or_else(|e| e.into_inner()) = Some(text);
+        std::thread::sleep(LINGER);
+    }
+}
+
+/// Runs `work` with the view of `run` served beside it when `flags.view`: the server is
+/// bound first (a port in use stops before any training), and the page learns how the
+/// run ended.
+pub fn serve_while<T>(flags: &ViewFlags, run: RunDir, work: impl FnOnce() -> anyhow::Result<T>) -> anyhow::Result<T> {
+    if !flags.view {
+        return work();
+    }
+    let server = ViewServer::start(run, flags.port)?;
+    println!("view: {} (live while this run trains)", server.url());
+    let result = work();
+    let outcome = result.as_ref().map(|_| ()).map_err(|e| anyhow::anyhow!("{e:#}"));
+    server.finish(&outcome);
+    result
+}
+
+fn router(state: Arc<ViewState>) -> Router {
+    Router::new()
+        .route("/", get(|| async { Html(PAGE) }))
+        .route("/api/run", get(api_run))
+        .route("/api/curves", get(api_curves))
+        .route("/api/frame", get(api_frame))
+        .route("/api/track", get(api_track))
+        .route("/api/analysis", get(api_analysis))
+        .with_state(state)
+}
+
+#[derive(Serialize)]
+struct RunReply {
+    run_dir: String,
+    pipeline: bool,
+    stages: Vec<run_dir::StageState>,
+    /// The stage that trains now, else the last one started.
+    current: Option<String>,
+    results_md: Option<String>,
+    league_md: Option<String>,
+    /// How a `--view` run ended, when it has.
+    ended: Option<String>,
+}
+
+async fn api_run(State(s): State<Arc<ViewState>>) -> Json<RunReply> {
+    let stages = s.run.stages();
+    let current = stages
+        .iter()
+        .find(|st| st.status == run_dir::StageStatus::Training)
+        .or_else(|| {
+            stages
+                .iter()
+                .rev()
+                .find(|st| st.status != run_dir::StageStatus::Pending)
+        })
+        .map(|st| st.name.clone());
+    Json(RunReply {
+        run_dir: s.run.root.display().to_string(),
+        pipeline: s.run.is_pipeline(),
+        current,
+        results_md: s.run.table("results.md"),
+        league_md: s.run.table("league.md"),
+        ended: s.ended.lock().unwrap_or_else(|e| e.into_inner()).clone(),
+        stages,
+    })
+}
+
+async fn api_curves(State(s): State<Arc<ViewState>>) -> Json<serde_json::Value> {
+    Json(serde_json::json!({ "columns": run_dir::CURVE_COLUMNS, "stages": s.run.curves() }))
+}
+
+#[derive(Deserialize)]
+struct FrameQuery {
+    stage: String,
+    /// The `x-frame-mtime` of the frame the page has: the same frame is not sent again.
+    since: Option<u64>,
+}
+
+fn not_found(what: String) -> Response {
+    (StatusCode::NOT_FOUND, Json(serde_json::json!({ "error": what }))).into_response()
+}
+
+/// The stage's newest live frame (and the heartbeat that keeps its trainer writing them).
+/// A page that already has it (`since` = its file time) gets `{"unchanged": true}`: the
+/// trainer writes frames only while its envs step, not during the learner's update, and a
+/// browser beside a training should not parse the same 60 kB five times a second.
+async fn api_frame(State(s): State<Arc<ViewState>>, Query(q): Query<FrameQuery>) -> Response {
+    let Some(dir) = s.run.known_stage_dir(&q.stage) else {
+        return not_found(format!("no stage {:?} in this run", q.stage));
+    };
+    run_dir::touch_heartbeat(&dir);
+    let path = dir.join(crate::live::LIVE_DIR).join(crate::live::FRAME_FILE);
+    let mtime = std::fs::metadata(&path)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .map(|d| d.as_micros() as u64);
+    if mtime.is_some() && mtime == q.since {
+        return Json(serde_json::json!({ "unchanged": true })).into_response();
+    }
+    match std::fs::read(&path) {
+        Ok(bytes) => (
+            [
+                (header::CONTENT_TYPE, "application/json".to_string()),
+                (
+                    header::HeaderName::from_static("x-frame-mtime"),
+                    mtime.unwrap_or(0).to_string(),
+                ),
+            ],
+            bytes,
+        )
+            .into_response(),
+        Err(_) => Json(serde_json::json!({ "none": "no live frame yet" })).into_response(),
+    }
+}
+
+#[derive(Deserialize)]
+struct TrackQuery {
+    name: String,
+    #[serde(default)]
+    reversed: bool,
+}
+
+/// A track's outline for the page: borders and centre line as `[x, y]` lists.
+fn track_json(name: &str, reversed: bool) -> anyhow::Result<serde_json::Value> {
+    let track = racer_sim::track::Track::resolve(name, Default::default())
+        .with_context(|| format!("loading track {name:?}"))?;
+    let track = if reversed { track.reversed() } else { track };
+    let pts = |l: &racer_sim::track::TrackLine| l.points().iter().map(|p| [p.x, p.y]).collect::<Vec<_>>();
+    Ok(serde_json::json!({
+        "name": track.name(),
+        "reversed": reversed,
+        "length": track.length(),
+        "outer": pts(track.outer_border()),
+        "inner": pts(track.inner_border()),
+        "center": pts(track.center()),
+        "waypoints": track.waypoints().len(),
+    }))
+}
+
+fn cached_track(s: &ViewState, name: &str, reversed: bool) -> anyhow::Result<Arc<serde_json::Value>> {
+    let key = (name.to_string(), reversed);
+    if let Some(t) = s.tracks.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
+        return Ok(Arc::clone(t));
+    }
+    let t = Arc::new(track_json(name, reversed)?);
+    s.tracks
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .insert(key, Arc::clone(&t));
+    Ok(t)
+}
+
+async fn api_track(State(s): State<Arc<ViewState>>, Query(q): Query<TrackQuery>) -> Response {
+    match cached_track(&s, &q.name, q.reversed) {
+        Ok(t) => Json(t.as_ref().clone()).into_response(),
+        Err(e) => not_found(format!("{e:#}")),
+    }
+}
+
+#[derive(Deserialize)]
+struct AnalysisQuery {
+    stage: String,
+    iteration: u64,
+}
+
+/// One iteration's analysis (per-episode table, reward per waypoint, actions) with each
+/// episode's path (`[x, y, reward, speed]` per step) and the track to draw it on.
+async fn api_analysis(State(s): State<Arc<ViewState>>, Query(q): Query<AnalysisQuery>) -> Response {
+    let Some(dir) = s.run.known_stage_dir(&q.stage) else {
+        return not_found(format!("no stage {:?} in this run", q.stage));
+    };
+    match analysis_json(&dir, q.iteration) {
+        Ok(v) => Json(v).into_response(),
+        Err(e) => not_found(format!("{e:#}")),
+    }
+}
+
+fn analysis_json(dir: &Path, iteration: u64) -> anyhow::Result<serde_json::Value> {
+    let a = crate::analysis::analyse(dir, iteration)?;
+    let paths: Vec<serde_json::Value> = a
+        .episodes
+        .iter()
+        .map(|e| {
+            let pts: Vec<[f64; 4]> = e.points.iter().map(|p| [p.x, p.y, p.reward, p.speed]).collect();
+            serde_json::json!({ "episode": e.episode, "reversed": e.reversed, "points": pts })
+        })
+        .collect();
+    Ok(serde_json::json!({
+        "analysis": a.analysis,
+        "paths": paths,
+        "track": crate::analysis::track_outline(&a.track),
+    }))
+}
+
+/// `racer view` arguments.
+#[derive(clap::Args)]
+pub struct ViewArgs {
+    /// A run directory: a `racer pipeline` out_dir (every stage, selectable) or a `racer
+    /// train --out` stage directory.
+    run_dir: std::path::PathBuf,
+    /// Port on 127.0.0.1 (0: any free port).
+    #[arg(long, default_value_t = DEFAULT_PORT)]
+    port: u16,
+}
+
+/// Runs `racer view`: serves the page until interrupted.
+pub fn run(args: ViewArgs) -> anyhow::Result<()> {
+    let run = RunDir::open(&args.run_dir)?;
+    let server = ViewServer::start(run, args.port)?;
+    println!("racer view: {} (Ctrl-C to stop)", server.url());
+    loop {
+        std::thread::park();
+    }
+}
