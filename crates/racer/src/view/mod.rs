@@ -17,7 +17,8 @@ pub mod run_dir;
 
 use anyhow::Context;
 use axum::extract::{Query, State};
-use axum::http::{header, StatusCode};
+use axum::http::StatusCode;
+use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
@@ -145,7 +146,7 @@ fn router(state: Arc<ViewState>) -> Router {
         .route("/", get(|| async { Html(PAGE) }))
         .route("/api/run", get(api_run))
         .route("/api/curves", get(api_curves))
-        .route("/api/frame", get(api_frame))
+        .route("/api/live", get(api_live))
         .route("/api/track", get(api_track))
         .route("/api/analysis", get(api_analysis))
         .with_state(state)
@@ -165,6 +166,10 @@ struct RunReply {
 }
 
 async fn api_run(State(s): State<Arc<ViewState>>) -> Json<RunReply> {
+    Json(run_reply(&s))
+}
+
+fn run_reply(s: &ViewState) -> RunReply {
     let stages = s.run.stages();
     let current = stages
         .iter()
@@ -176,7 +181,7 @@ async fn api_run(State(s): State<Arc<ViewState>>) -> Json<RunReply> {
                 .find(|st| st.status != run_dir::StageStatus::Pending)
         })
         .map(|st| st.name.clone());
-    Json(RunReply {
+    RunReply {
         run_dir: s.run.root.display().to_string(),
         pipeline: s.run.is_pipeline(),
         current,
@@ -184,56 +189,124 @@ async fn api_run(State(s): State<Arc<ViewState>>) -> Json<RunReply> {
         league_md: s.run.table("league.md"),
         ended: s.ended.lock().unwrap_or_else(|e| e.into_inner()).clone(),
         stages,
-    })
+    }
+}
+
+fn curves_reply(s: &ViewState) -> serde_json::Value {
+    serde_json::json!({ "columns": run_dir::CURVE_COLUMNS, "stages": s.run.curves() })
 }
 
 async fn api_curves(State(s): State<Arc<ViewState>>) -> Json<serde_json::Value> {
-    Json(serde_json::json!({ "columns": run_dir::CURVE_COLUMNS, "stages": s.run.curves() }))
+    Json(curves_reply(&s))
 }
 
 #[derive(Deserialize)]
-struct FrameQuery {
-    stage: String,
-    /// The `x-frame-mtime` of the frame the page has: the same frame is not sent again.
-    since: Option<u64>,
+struct LiveQuery {
+    /// The stage whose frames to send; none: the stage that trains now, following a
+    /// pipeline from stage to stage.
+    stage: Option<String>,
+}
+
+/// `/api/live`: what the live page shows, pushed as Server-Sent Events when it changes, so
+/// an open page costs its browser no requests between changes: `run` (the [`RunReply`],
+/// checked every second), `curves` (every 2 s) and `frame` (the stage's `live/frame.json`,
+/// checked every 100 ms). While the stream is open its stage gets the heartbeat that keeps
+/// the trainer writing frames; a closed page drops the stream, and the frames stop.
+async fn api_live(State(s): State<Arc<ViewState>>, Query(q): Query<LiveQuery>) -> Response {
+    if let Some(stage) = &q.stage {
+        if s.run.known_stage_dir(stage).is_none() {
+            return not_found(format!("no stage {stage:?} in this run"));
+        }
+    }
+    let live = LiveStream {
+        state: s,
+        fixed: q.stage,
+        stage: None,
+        frame_time: None,
+        run: String::new(),
+        curves: String::new(),
+        tick: 0,
+        queue: std::collections::VecDeque::new(),
+    };
+    let stream = futures_util::stream::unfold(live, |mut live| async move {
+        let event = live.next_event().await;
+        Some((Ok::<_, std::convert::Infallible>(event), live))
+    });
+    Sse::new(stream).keep_alive(KeepAlive::default()).into_response()
+}
+
+/// The state of one page's event stream.
+struct LiveStream {
+    state: Arc<ViewState>,
+    fixed: Option<String>,
+    /// The stage whose frames are sent now.
+    stage: Option<String>,
+    frame_time: Option<std::time::SystemTime>,
+    /// The last `run` and `curves` sent.
+    run: String,
+    curves: String,
+    tick: u64,
+    queue: std::collections::VecDeque<Event>,
+}
+
+impl LiveStream {
+    const TICK: std::time::Duration = std::time::Duration::from_millis(100);
+
+    async fn next_event(&mut self) -> Event {
+        loop {
+            if let Some(e) = self.queue.pop_front() {
+                return e;
+            }
+            if self.tick > 0 {
+                tokio::time::sleep(Self::TICK).await;
+            }
+            self.poll();
+            self.tick += 1;
+        }
+    }
+
+    /// One tick: queues what changed.
+    fn poll(&mut self) {
+        let s = Arc::clone(&self.state);
+        if self.tick.is_multiple_of(10) {
+            let reply = run_reply(&s);
+            let stage = self.fixed.clone().or_else(|| reply.current.clone());
+            if stage != self.stage {
+                self.stage = stage;
+                self.frame_time = None;
+            }
+            if let Some(dir) = self.stage.as_deref().and_then(|n| s.run.known_stage_dir(n)) {
+                run_dir::touch_heartbeat(&dir);
+            }
+            let text = serde_json::to_string(&reply).unwrap_or_default();
+            if text != self.run {
+                self.queue.push_back(Event::default().event("run").data(&text));
+                self.run = text;
+            }
+        }
+        if self.tick.is_multiple_of(20) {
+            let text = curves_reply(&s).to_string();
+            if text != self.curves {
+                self.queue.push_back(Event::default().event("curves").data(&text));
+                self.curves = text;
+            }
+        }
+        let Some(dir) = self.stage.as_deref().and_then(|n| s.run.known_stage_dir(n)) else {
+            return;
+        };
+        let path = dir.join(crate::live::LIVE_DIR).join(crate::live::FRAME_FILE);
+        let time = std::fs::metadata(&path).and_then(|m| m.modified()).ok();
+        if time.is_some() && time != self.frame_time {
+            if let Ok(text) = std::fs::read_to_string(&path) {
+                self.frame_time = time;
+                self.queue.push_back(Event::default().event("frame").data(text));
+            }
+        }
+    }
 }
 
 fn not_found(what: String) -> Response {
     (StatusCode::NOT_FOUND, Json(serde_json::json!({ "error": what }))).into_response()
-}
-
-/// The stage's newest live frame (and the heartbeat that keeps its trainer writing them).
-/// A page that already has it (`since` = its file time) gets `{"unchanged": true}`: the
-/// trainer writes frames only while its envs step, not during the learner's update, and a
-/// browser beside a training should not parse the same 60 kB five times a second.
-async fn api_frame(State(s): State<Arc<ViewState>>, Query(q): Query<FrameQuery>) -> Response {
-    let Some(dir) = s.run.known_stage_dir(&q.stage) else {
-        return not_found(format!("no stage {:?} in this run", q.stage));
-    };
-    run_dir::touch_heartbeat(&dir);
-    let path = dir.join(crate::live::LIVE_DIR).join(crate::live::FRAME_FILE);
-    let mtime = std::fs::metadata(&path)
-        .and_then(|m| m.modified())
-        .ok()
-        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-        .map(|d| d.as_micros() as u64);
-    if mtime.is_some() && mtime == q.since {
-        return Json(serde_json::json!({ "unchanged": true })).into_response();
-    }
-    match std::fs::read(&path) {
-        Ok(bytes) => (
-            [
-                (header::CONTENT_TYPE, "application/json".to_string()),
-                (
-                    header::HeaderName::from_static("x-frame-mtime"),
-                    mtime.unwrap_or(0).to_string(),
-                ),
-            ],
-            bytes,
-        )
-            .into_response(),
-        Err(_) => Json(serde_json::json!({ "none": "no live frame yet" })).into_response(),
-    }
 }
 
 #[derive(Deserialize)]

@@ -4,7 +4,7 @@
 //! view shows what there is and never writes into a stage but its heartbeat
 //! (`STAGE/live/watching`, only while that stage trains).
 
-use crate::live::{FRAME_FILE, LIVE_DIR, WATCHING_FILE};
+use crate::live::{LIVE_DIR, WATCHING_FILE};
 use crate::progress::Progress;
 use crate::run_lock;
 use anyhow::bail;
@@ -52,8 +52,6 @@ pub struct StageState {
     pub eta_seconds: Option<f64>,
     /// Iterations with a training sim-trace (the analysis page's choices).
     pub trace_iterations: Vec<u64>,
-    /// Seconds since the newest live frame was written.
-    pub frame_age_seconds: Option<f64>,
 }
 
 /// One stage's curve: the console's reward graph columns per iteration (`null`: not
@@ -253,11 +251,6 @@ fn stage_state(name: &str, dir: &Path) -> StageState {
         }
         _ => None,
     };
-    let frame_age_seconds = std::fs::metadata(dir.join(LIVE_DIR).join(FRAME_FILE))
-        .and_then(|m| m.modified())
-        .ok()
-        .and_then(|t| t.elapsed().ok())
-        .map(|d| d.as_secs_f64());
     StageState {
         name: name.to_string(),
         status,
@@ -270,7 +263,6 @@ fn stage_state(name: &str, dir: &Path) -> StageState {
         wall_seconds: wall,
         eta_seconds,
         trace_iterations: crate::analysis::trace_iterations(dir).unwrap_or_default(),
-        frame_age_seconds,
     }
 }
 
