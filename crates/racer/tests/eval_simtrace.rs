@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 mod common;
-use common::{racer, text};
+use common::{racer, s, text};
 
 const EPISODES: usize = 3;
 
@@ -47,10 +47,6 @@ fn circling_agent(name: &str) -> (PathBuf, PathBuf) {
     let o = racer(&["train", s(&exp), "--out", s(&run)]);
     assert!(o.status.success(), "{}", text(&o));
     (run.join("checkpoints/iter_000001.json"), circle)
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 /// `racer eval CK --track TRACKS --episodes 3 --out OUT`.

@@ -3,10 +3,11 @@
 //! exist at their sizes and show the paths, report.md must hold one table row per episode,
 //! and bad input must be a clear error.
 
+mod common;
+use common::{racer, s};
 use racer_sim::track::{LoadOptions, Track};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 const TRACK_SIZE: (u32, u32) = (1400, 860);
 const WAYPOINT_SIZE: (u32, u32) = (1400, 760);
@@ -15,18 +16,7 @@ const ACTION_SIZE: (u32, u32) = (1200, 640);
 const BAR_W: u32 = 190;
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("racer-report-analysis-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn racer(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_racer")).args(args).output().unwrap()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+    common::tmp(&format!("racer-report-analysis-{name}"))
 }
 
 /// One episode along the centre line from arc length `s0`, accelerating from 0.2 m/s by
