@@ -34,8 +34,9 @@ impl<'a> PolicyDriver<'a> {
     }
 }
 
-impl Driver for PolicyDriver<'_> {
-    fn act(&mut self, obs: &ObsBatch) -> Actions<'_> {
+/// A policy acts on observations alone, so it drives any env.
+impl<E: ?Sized> Driver<E> for PolicyDriver<'_> {
+    fn act(&mut self, _env: &E, obs: &ObsBatch) -> Actions<'_> {
         act(
             self.policy,
             obs,

@@ -1,6 +1,7 @@
 //! Action spaces in the DeepRacer `model_metadata.json` form, and how an action becomes a
 //! commanded steering angle and speed (facts §3.1).
 
+use crate::car::Command;
 use crate::vector::ActionSpec;
 use serde::{Deserialize, Serialize};
 
@@ -32,14 +33,6 @@ pub struct Range {
 pub enum ActionSpace {
     Discrete(Vec<DiscreteAction>),
     Continuous { steering_angle: Range, speed: Range },
-}
-
-/// What the car is told to do this step, before the car's own limits are applied.
-/// These are the values the reward parameters report as `steering_angle` and `speed`.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Command {
-    pub steering_angle_deg: f64,
-    pub speed: f64,
 }
 
 /// An action that cannot be carried out.
@@ -133,7 +126,9 @@ impl ActionSpace {
 
     /// The command of row `row` of a batch of actions (env `row`'s action): the one decoding
     /// path of every caller (the vectorised env, evaluation, video), with the row width taken
-    /// from this space.
+    /// from this space. [`Actions::Commands`] pass through whatever the space.
+    ///
+    /// [`Actions::Commands`]: crate::vector::Actions::Commands
     pub fn decode_row(&self, actions: &crate::vector::Actions<'_>, row: usize) -> Result<Command, ActionError> {
         use crate::vector::Actions;
         match actions {
@@ -148,6 +143,8 @@ impl ActionSpace {
                     .ok_or(ActionError::WrongLength { got: a.len() })?;
                 self.decode_continuous(values)
             }
+            // A scripted driver's command is already in degrees and m/s.
+            Actions::Commands(c) => c.get(row).copied().ok_or(ActionError::WrongLength { got: c.len() }),
         }
     }
 

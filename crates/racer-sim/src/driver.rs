@@ -2,14 +2,20 @@
 //! the next object when one is close ahead. It is the baseline that proves the simulator
 //! can be driven (laps on every track, obstacle avoidance) and the engine of `racer drive`.
 //! [`fastest_lapping_speed`] measures how fast a car model lets it lap a track.
+//!
+//! It drives through the one episode runner ([`run_episodes`]) like a policy does: a
+//! [`PursuitDriver`] reads each car's state from the [`VecEnv`] and sends
+//! [`Actions::Commands`], degrees and m/s outside any action space.
 
-use crate::action::Command;
-use crate::car::{CarParams, CarState};
-use crate::env::{EnvShared, RacerEnv, RewardFailure};
+use crate::car::{CarParams, CarState, Command};
+use crate::env::{EnvShared, RacerEnv};
 use crate::episode::EpisodeStatus;
+use crate::episodes::{run_episodes, Driver, EpisodePlan, Observer, RunError};
 use crate::geometry::{wrap_angle, Vec2};
 use crate::objects::World;
 use crate::track::{Track, TrackLine};
+use crate::vec_env::VecEnv;
+use crate::vector::{Actions, ObsBatch};
 use std::sync::Arc;
 
 /// Pure pursuit with a fixed look-ahead and speed.
@@ -74,6 +80,41 @@ impl PurePursuit {
     }
 }
 
+impl PurePursuit {
+    /// The command for `env` as it stands: the line to follow (avoiding objects), then the
+    /// steering towards its look-ahead point.
+    pub fn command_for(&self, env: &RacerEnv) -> Command {
+        let car_s = env.track().center().project(env.car().pose.pos).s;
+        let line = self.choose_line(env.track(), env.world(), car_s);
+        self.command(env.car(), env.shared().car_params(), line)
+    }
+}
+
+/// Drives every env of a [`VecEnv`] with one [`PurePursuit`], for [`run_episodes`].
+#[derive(Debug, Clone)]
+pub struct PursuitDriver {
+    pub pursuit: PurePursuit,
+    commands: Vec<Command>,
+}
+
+impl PursuitDriver {
+    pub fn new(pursuit: PurePursuit) -> Self {
+        PursuitDriver {
+            pursuit,
+            commands: Vec::new(),
+        }
+    }
+}
+
+impl Driver<VecEnv> for PursuitDriver {
+    fn act(&mut self, env: &VecEnv, _obs: &ObsBatch) -> Actions<'_> {
+        self.commands.clear();
+        self.commands
+            .extend(env.envs().iter().map(|e| self.pursuit.command_for(e)));
+        Actions::Commands(&self.commands)
+    }
+}
+
 /// How one scripted episode ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EpisodeEnd {
@@ -84,28 +125,35 @@ pub struct EpisodeEnd {
     pub time: f64,
 }
 
-/// Resets `env` and drives one episode with `driver` (avoiding objects), for at most
-/// `max_steps` steps. Fails only when a user reward function does.
-pub fn drive_episode(env: &mut RacerEnv, driver: &PurePursuit, max_steps: usize) -> Result<EpisodeEnd, RewardFailure> {
-    let spec = env.shared().obs_spec().clone();
-    let mut f = vec![0.0; spec.f32_len];
-    let mut u = vec![0; spec.u8_len];
-    env.reset(&mut f, &mut u);
-    let mut status = env.status();
-    for _ in 0..max_steps {
-        let car_s = env.track().center().project(env.car().pose.pos).s;
-        let line = driver.choose_line(env.track(), env.world(), car_s);
-        let cmd = driver.command(env.car(), env.shared().car_params(), line);
-        status = env.step(cmd, &mut f, &mut u)?.status;
-        if status.is_done() {
-            break;
+impl EpisodeEnd {
+    /// Where `env`'s episode stands now.
+    pub fn of(env: &RacerEnv) -> Self {
+        EpisodeEnd {
+            status: env.status(),
+            progress: env.params().progress,
+            time: env.sim_time(),
         }
     }
-    Ok(EpisodeEnd {
-        status,
-        progress: env.params().progress,
-        time: env.sim_time(),
-    })
+}
+
+/// Resets env 0 of `env` (a one-env vector; see [`VecEnv::from_shared`]) with `seed` and
+/// drives one episode with `pursuit` for at most `max_steps` steps, `observer` seeing every
+/// step. Returns how it ended, or where it stood after `max_steps`. Fails only when a user
+/// reward function or the observer does.
+pub fn drive_episode(
+    env: &mut VecEnv,
+    pursuit: &PurePursuit,
+    seed: u64,
+    max_steps: u64,
+    observer: &mut dyn Observer<VecEnv>,
+) -> Result<EpisodeEnd, RunError> {
+    let plan = EpisodePlan {
+        max_steps,
+        ..EpisodePlan::new(1, seed)
+    };
+    run_episodes(env, &mut PursuitDriver::new(*pursuit), &plan, observer)?;
+    // One episode owed by one env: the runner held the env at its end.
+    Ok(EpisodeEnd::of(&env.envs()[0]))
 }
 
 /// The fastest of `speeds` (ascending, m/s) at which [`PurePursuit::new`] at that constant
@@ -115,17 +163,14 @@ pub fn drive_episode(env: &mut RacerEnv, driver: &PurePursuit, max_steps: usize)
 ///
 /// Each try may take three times the centreline length at its speed before it counts as
 /// failed. Use an evaluation config (`for_evaluation`) so that every try starts alike.
-pub fn fastest_lapping_speed(
-    shared: &Arc<EnvShared>,
-    speeds: &[f64],
-) -> Result<Option<(f64, EpisodeEnd)>, RewardFailure> {
-    let mut env = RacerEnv::new(Arc::clone(shared), 0, 0, 1);
+pub fn fastest_lapping_speed(shared: &Arc<EnvShared>, speeds: &[f64]) -> Result<Option<(f64, EpisodeEnd)>, RunError> {
+    let mut env = VecEnv::from_shared(Arc::clone(shared), 1, 0, Some(1));
     let step = shared.config().step_seconds;
     let mut best = None;
     for &speed in speeds {
-        let length = env.track().length();
-        let max_steps = (3.0 * length / speed.max(0.01) / step).ceil() as usize + 15;
-        let end = drive_episode(&mut env, &PurePursuit::new(speed), max_steps)?;
+        let length = env.envs()[0].track().length();
+        let max_steps = (3.0 * length / speed.max(0.01) / step).ceil() as u64 + 15;
+        let end = drive_episode(&mut env, &PurePursuit::new(speed), 0, max_steps, &mut ())?;
         if end.status != EpisodeStatus::LapComplete {
             break;
         }

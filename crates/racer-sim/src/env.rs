@@ -12,9 +12,9 @@
 //! - Simulated time (`sim_time`) is 0 on the prepare step and advances by one step period per
 //!   RUN step, so a lap's time is its number of RUN steps × 1/15 s.
 
-use crate::action::{ActionError, ActionSpace, Command};
+use crate::action::{ActionError, ActionSpace};
 use crate::camera::{CameraConfig, CameraRenderer, FloorColours};
-use crate::car::{CarParams, CarState};
+use crate::car::{CarParams, CarState, Command};
 use crate::config::{ConfigError, EnvConfig, Sensor};
 use crate::episode::EpisodeStatus;
 use crate::geometry::{OrientedRect, Pose, Vec2};

@@ -4,12 +4,10 @@
 //! Every place that drives finished episodes goes through [`run_episodes`]: training-time
 //! evaluation and `racer_rl::eval::evaluate`, the final evaluation and `racer eval`, `racer
 //! race` (its resets and laps are an observer that continues the episode), `racer video` (an
-//! observer that films it) and the Python `Trainer.evaluate`. Rollouts for learning are not
-//! episodes (they stop after a number of steps, mid-episode) and stay in the learner. The
-//! scripted pure-pursuit driver (`driver::drive_episode`, `racer drive`) commands the car
-//! directly in degrees and m/s, outside any action space, so it steps a `RacerEnv` of its
-//! own: making it a [`Driver`] needs a command batch in the vector interface first (with
-//! `action::Command` moved out of `action`, which imports `vector`).
+//! observer that films it), the Python `Trainer.evaluate`, and the scripted pure-pursuit
+//! driver (`driver::drive_episode`, `racer drive`), which reads each car's state from the env
+//! and commands it in degrees and m/s ([`Actions::Commands`]). Rollouts for learning are not
+//! episodes (they stop after a number of steps, mid-episode) and stay in the learner.
 //!
 //! **Counting** (as SB3's `evaluate_policy`): env i contributes at most ⌈episodes / N⌉
 //! episodes, the first ones it finishes, so short episodes are not over-counted. When each
@@ -19,12 +17,13 @@
 
 use crate::vector::{Actions, EnvError, EpisodeSummary, ObsBatch, VectorEnv};
 
-/// Chooses the actions of every env from a batch of observations: a trained policy, the
-/// pure-pursuit driver, a scripted test driver.
-pub trait Driver {
-    /// The actions of every row of `obs`. Rows of envs that are held (done, auto-reset off)
-    /// are stale; the env ignores their actions.
-    fn act(&mut self, obs: &ObsBatch) -> Actions<'_>;
+/// Chooses the actions of every env of an `E`: a trained policy (from the observations
+/// alone, for any env), the pure-pursuit driver (from each car's state in a
+/// [`VecEnv`](crate::vec_env::VecEnv)), a scripted test driver.
+pub trait Driver<E: ?Sized> {
+    /// The actions of every env, whose observations are the rows of `obs`. Rows of envs
+    /// that are held (done, auto-reset off) are stale; the env ignores their actions.
+    fn act(&mut self, env: &E, obs: &ObsBatch) -> Actions<'_>;
     /// `done[i]`: env i's episode ended at the step just taken (a driver with memory, such
     /// as a frame stack or a GRU, forgets that env). Not called for an episode an observer
     /// continues.
@@ -118,7 +117,7 @@ pub enum RunError {
 /// ended (envs in index order within a step).
 pub fn run_episodes<E: VectorEnv + ?Sized>(
     env: &mut E,
-    driver: &mut dyn Driver,
+    driver: &mut dyn Driver<E>,
     plan: &EpisodePlan,
     observer: &mut dyn Observer<E>,
 ) -> Result<Vec<EpisodeSummary>, RunError> {
@@ -134,7 +133,7 @@ pub fn run_episodes<E: VectorEnv + ?Sized>(
 
 fn drive<E: VectorEnv + ?Sized>(
     env: &mut E,
-    driver: &mut dyn Driver,
+    driver: &mut dyn Driver<E>,
     plan: &EpisodePlan,
     observer: &mut dyn Observer<E>,
     quota: usize,
@@ -147,7 +146,7 @@ fn drive<E: VectorEnv + ?Sized>(
     observer.on_reset(env, &obs).map_err(RunError::Observer)?;
     let mut steps = 0u64;
     while counted.len() < plan.episodes && steps < plan.max_steps {
-        let step = env.step(driver.act(&obs))?;
+        let step = env.step(driver.act(env, &obs))?;
         steps += 1;
         obs.f32_data.copy_from_slice(&step.obs.f32_data);
         obs.u8_data.copy_from_slice(&step.obs.u8_data);

@@ -6,7 +6,7 @@
 //! Every env owns its RNG (seeded from `(seed, index)`), so results are bit-identical
 //! whatever the thread count.
 
-use crate::action::Command;
+use crate::car::Command;
 use crate::config::EnvConfig;
 use crate::env::{EnvBuildError, EnvShared, RacerEnv};
 use crate::vector::{
@@ -209,19 +209,21 @@ impl VecEnv {
         &self.batch
     }
 
-    /// Steps every env with already-decoded commands.
-    pub fn step_commands(&mut self, commands: &[Command]) -> Result<&StepBatch, EnvError> {
-        assert_eq!(commands.len(), self.envs.len(), "one command per env");
-        self.commands.copy_from_slice(commands);
-        for t in &mut self.taps {
-            t.action = -1;
-        }
-        self.run_step()?;
-        Ok(&self.batch)
-    }
-
     fn decode(&mut self, actions: Actions<'_>) -> Result<(), EnvError> {
-        check_action_batch(&self.action_spec, &actions, self.envs.len())?;
+        let n = self.envs.len();
+        match actions {
+            // A scripted driver's commands bypass the action space: one per env.
+            Actions::Commands(c) if c.len() != n => {
+                return Err(EnvError::ActionBatchSize {
+                    got: c.len(),
+                    expected: n,
+                    num_envs: n,
+                    dim: 1,
+                })
+            }
+            Actions::Commands(_) => {}
+            _ => check_action_batch(&self.action_spec, &actions, n)?,
+        }
         let space = self.shared.action_space();
         // A held env's row is not read: whatever a driver put there is ignored.
         for i in (0..self.envs.len()).filter(|&i| self.running[i]) {
@@ -233,7 +235,7 @@ impl VecEnv {
         for t in &mut self.taps {
             t.action = match actions {
                 Actions::Discrete(a) => a[t.env],
-                Actions::Continuous(_) => -1,
+                Actions::Continuous(_) | Actions::Commands(_) => -1,
             };
         }
         Ok(())

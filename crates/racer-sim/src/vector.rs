@@ -15,6 +15,7 @@
 //! - **Buffers are owned by the env** and reused every step: `step` returns a borrow, so the
 //!   hot loop allocates nothing.
 
+use crate::car::Command;
 use serde::{Deserialize, Serialize};
 
 /// The element type of an observation part.
@@ -276,6 +277,9 @@ pub enum Actions<'a> {
     Discrete(&'a [i64]),
     /// `num_envs × dim` values, row-major.
     Continuous(&'a [f32]),
+    /// One command per env in degrees and m/s, outside any action space: a scripted driver
+    /// (pure pursuit) drives the racing env with these. Other envs refuse them.
+    Commands(&'a [Command]),
 }
 
 /// Summary of one finished episode, reported in the step it ended.
@@ -387,11 +391,14 @@ fn describe_action(a: &ActionSpec) -> String {
     }
 }
 
-/// Checks the shape and kind of an action batch against a spec.
+/// Checks the shape and kind of an action batch against a spec. [`Actions::Commands`] fit
+/// no space: an env that takes them checks them before.
 pub fn check_action_batch(spec: &ActionSpec, actions: &Actions<'_>, num_envs: usize) -> Result<(), EnvError> {
     let (got, kind) = match actions {
         Actions::Discrete(a) => (a.len(), "discrete"),
         Actions::Continuous(a) => (a.len(), "continuous"),
+        // Only the racing env takes them (VecEnv checks them itself).
+        Actions::Commands(c) => (c.len(), "scripted command"),
     };
     let space = match spec {
         ActionSpec::Discrete { .. } => "discrete",
@@ -472,5 +479,13 @@ mod tests {
             high: vec![1.0; 2],
         };
         assert!(check_action_batch(&c, &Actions::Continuous(&[0.0; 4]), 2).is_ok());
+        // Scripted commands are not actions of a space (CartPole refuses them).
+        let cmds = [Command::default(); 2];
+        for spec in [&d, &c] {
+            assert!(matches!(
+                check_action_batch(spec, &Actions::Commands(&cmds), 2),
+                Err(EnvError::WrongActionKind("scripted command", _))
+            ));
+        }
     }
 }

@@ -3,10 +3,11 @@
 //! reported as crashes.
 
 use racer_sim::config::{EnvConfig, Sensor};
-use racer_sim::driver::PurePursuit;
+use racer_sim::driver::{drive_episode, PurePursuit};
 use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::episode::EpisodeStatus;
 use racer_sim::scenario::RaceType;
+use racer_sim::vec_env::VecEnv;
 
 const TRACKS: [&str; 3] = ["reInvent2019_wide", "reInvent2019_track", "Vegas_track"];
 
@@ -20,22 +21,15 @@ fn eval_config(track: &str, reverse: bool) -> EnvConfig {
     .for_evaluation()
 }
 
-/// Drives one episode; returns the final status, progress and lap time (sim seconds).
-fn drive(env: &mut RacerEnv, driver: &PurePursuit, max_steps: usize) -> (EpisodeStatus, f64, f64) {
-    let spec = env.shared().obs_spec().clone();
-    let mut f = vec![0.0; spec.f32_len];
-    let mut u = vec![0; spec.u8_len];
-    env.reset(&mut f, &mut u);
-    for _ in 0..max_steps {
-        let car_s = env.track().center().project(env.car().pose.pos).s;
-        let line = driver.choose_line(env.track(), env.world(), car_s);
-        let cmd = driver.command(env.car(), env.shared().car_params(), line);
-        let out = env.step(cmd, &mut f, &mut u).unwrap();
-        if out.status.is_done() {
-            return (out.status, env.params().progress, env.sim_time());
-        }
-    }
-    (env.status(), env.params().progress, env.sim_time())
+/// Drives one episode of env 0 from `reset(seed)` through the episode runner; returns the
+/// final status, progress and lap time (sim seconds).
+fn drive(env: &mut VecEnv, driver: &PurePursuit, seed: u64, max_steps: u64) -> (EpisodeStatus, f64, f64) {
+    let end = drive_episode(env, driver, seed, max_steps, &mut ()).unwrap();
+    (end.status, end.progress, end.time)
+}
+
+fn one_env(cfg: &EnvConfig) -> VecEnv {
+    VecEnv::from_shared(EnvShared::new(cfg).unwrap(), 1, 0, Some(1))
 }
 
 #[test]
@@ -44,9 +38,8 @@ fn scripted_driver_laps_every_track_both_directions() {
     for track in TRACKS {
         for reverse in [false, true] {
             for speed in [0.6, 2.0] {
-                let shared = EnvShared::new(&eval_config(track, reverse)).unwrap();
-                let mut env = RacerEnv::new(shared, 7, 0, 1);
-                let (status, progress, time) = drive(&mut env, &PurePursuit::new(speed), 5000);
+                let mut env = one_env(&eval_config(track, reverse));
+                let (status, progress, time) = drive(&mut env, &PurePursuit::new(speed), 7, 5000);
                 report.push(format!(
                     "{track} reverse={reverse} {speed} m/s: {status:?} {progress:.1}% {time:.2} s"
                 ));
@@ -54,7 +47,7 @@ fn scripted_driver_laps_every_track_both_directions() {
                 assert_eq!(progress, 100.0);
                 // A lap cannot be faster than the centreline length at the commanded speed
                 // allows (minus the corner cuts pure pursuit takes: at most a few percent).
-                let length = env.track().length();
+                let length = env.envs()[0].track().length();
                 assert!(time > 0.9 * length / speed, "{}", report.last().unwrap());
                 assert!(time < 1.3 * length / speed, "{}", report.last().unwrap());
             }
@@ -73,20 +66,25 @@ fn driver_avoids_obstacles_by_changing_lanes() {
         }
         .with_race_type(RaceType::ObjectAvoidance)
         .for_evaluation();
-        let shared = EnvShared::new(&cfg).unwrap();
-        let mut env = RacerEnv::new(shared, 11, 0, 1);
+        let mut env = one_env(&cfg);
         let mut completed = 0;
-        for _ in 0..4 {
-            let (status, progress, _) = drive(&mut env, &PurePursuit::new(0.6), 5000);
+        let mut layouts = Vec::new();
+        for seed in 11..15 {
+            let (status, progress, _) = drive(&mut env, &PurePursuit::new(0.6), seed, 5000);
             assert!(
                 status == EpisodeStatus::LapComplete,
                 "{track}: {status:?} at {progress:.1}%"
             );
             completed += 1;
+            let boxes = env.envs()[0].world().objects();
+            assert_eq!(boxes.len(), 6);
+            layouts.push(format!("{:?}", boxes.iter().map(|b| b.pose.pos).collect::<Vec<_>>()));
         }
         assert_eq!(completed, 4);
-        // Every episode drew a new layout of 6 boxes.
-        assert_eq!(env.world().objects().len(), 6);
+        // Every seed drew a new layout of 6 boxes.
+        layouts.sort();
+        layouts.dedup();
+        assert_eq!(layouts.len(), 4, "{track}: repeated box layouts");
     }
 }
 
@@ -100,14 +98,14 @@ fn driving_into_a_box_or_a_bot_is_a_crash() {
     }
     .with_race_type(RaceType::ObjectAvoidance)
     .for_evaluation();
-    let mut env = RacerEnv::new(EnvShared::new(&cfg).unwrap(), 3, 0, 1);
+    let mut env = one_env(&cfg);
     let blind = PurePursuit {
         avoid_distance: 0.0,
         ..PurePursuit::new(0.6)
     };
-    let (status, progress, _) = drive(&mut env, &blind, 5000);
+    let (status, progress, _) = drive(&mut env, &blind, 3, 5000);
     assert_eq!(status, EpisodeStatus::Crashed, "progress {progress}");
-    assert!(env.params().is_crashed);
+    assert!(env.envs()[0].params().is_crashed);
     assert!(progress < 100.0);
 
     // Head-to-bot: bots drive at 0.2 m/s in their lane; following a lane at 1 m/s rear-ends one.

@@ -13,8 +13,8 @@ use racer_sim::vector::{Actions, EpisodeSummary, ObsBatch, VectorEnv};
 /// Every env takes the same action (index into the paper's five: 0 hard left … 2 straight).
 struct Constant(Vec<i64>);
 
-impl Driver for Constant {
-    fn act(&mut self, obs: &ObsBatch) -> Actions<'_> {
+impl<E: ?Sized> Driver<E> for Constant {
+    fn act(&mut self, _env: &E, obs: &ObsBatch) -> Actions<'_> {
         self.0.resize(obs.num_envs, self.0[0]);
         Actions::Discrete(&self.0)
     }

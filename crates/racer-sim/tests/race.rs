@@ -2,7 +2,7 @@
 //! resets are allowed: off track → back where the car was, on the nearer lane, at rest,
 //! after the penalty; a crash → 1 m behind the object, in the other lane.
 
-use racer_sim::action::Command;
+use racer_sim::car::Command;
 use racer_sim::config::{EnvConfig, Sensor};
 use racer_sim::driver::PurePursuit;
 use racer_sim::env::{EnvShared, RacerEnv};
@@ -43,9 +43,7 @@ impl Race {
         self.env.step(cmd, &mut self.f, &mut self.u).unwrap().status
     }
     fn pursue(&mut self, driver: &PurePursuit) -> EpisodeStatus {
-        let car_s = self.env.track().center().project(self.env.car().pose.pos).s;
-        let line = driver.choose_line(self.env.track(), self.env.world(), car_s);
-        let cmd = driver.command(self.env.car(), self.env.shared().car_params(), line);
+        let cmd = driver.command_for(&self.env);
         self.step(cmd)
     }
 }

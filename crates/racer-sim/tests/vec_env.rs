@@ -1,6 +1,7 @@
 //! The vectorised environment: determinism across thread counts, auto-reset with final
 //! observations, the observation layout, and bad actions.
 
+use racer_sim::car::Command;
 use racer_sim::config::EnvConfig;
 use racer_sim::env::EnvShared;
 use racer_sim::scenario::RaceType;
@@ -102,6 +103,33 @@ fn bad_actions_are_errors_not_panics() {
     assert!(c.step(Actions::Continuous(&[0.0, 0.0, f32::NAN, 0.0])).is_err());
     assert!(c.step(Actions::Continuous(&[0.0, 0.0, 1.0, f32::INFINITY])).is_err());
     assert!(c.step(Actions::Continuous(&[0.0, 0.0, 1.0, 1.0])).is_ok());
+}
+
+#[test]
+fn scripted_commands_drive_any_action_space_one_per_env() {
+    let mut env = VecEnv::new(&EnvConfig::default(), 2, 0, Some(1)).unwrap();
+    env.reset(0);
+    // 1.5 m/s is outside the paper's discrete space (0.6 m/s only): a command is not decoded.
+    let cmd = Command {
+        steering_angle_deg: 10.0,
+        speed: 1.5,
+    };
+    env.step(Actions::Commands(&[cmd, cmd])).unwrap();
+    for e in env.envs() {
+        assert_eq!((e.params().steering_angle, e.params().speed), (10.0, 1.5));
+    }
+    let e = env.step(Actions::Commands(&[cmd])).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            EnvError::ActionBatchSize {
+                got: 1,
+                expected: 2,
+                ..
+            }
+        ),
+        "{e}"
+    );
 }
 
 #[test]

@@ -84,13 +84,13 @@ struct TraceRecorder {
 /// column (an observer sees the envs, not what the driver chose; a continuous action is −1,
 /// as in the training traces).
 struct ActionTap<'a> {
-    inner: &'a mut dyn Driver,
+    inner: &'a mut dyn Driver<VecEnv>,
     actions: Rc<RefCell<Vec<i64>>>,
 }
 
-impl Driver for ActionTap<'_> {
-    fn act(&mut self, obs: &ObsBatch) -> Actions<'_> {
-        let actions = self.inner.act(obs);
+impl Driver<VecEnv> for ActionTap<'_> {
+    fn act(&mut self, env: &VecEnv, obs: &ObsBatch) -> Actions<'_> {
+        let actions = self.inner.act(env, obs);
         let mut kept = self.actions.borrow_mut();
         kept.clear();
         if let Actions::Discrete(a) = &actions {

@@ -23,6 +23,14 @@ pub use dynamic::DynamicParams;
 use crate::geometry::{OrientedRect, Pose, Vec2};
 use serde::{Deserialize, Serialize};
 
+/// What the car is told to do this step, before the car's own limits are applied.
+/// These are the values the reward parameters report as `steering_angle` and `speed`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Command {
+    pub steering_angle_deg: f64,
+    pub speed: f64,
+}
+
 /// How [`CarState::advance`] moves the car.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]

@@ -5,9 +5,14 @@
 use super::load_env_config;
 use crate::pictures::{camera_rgb, write_camera_png, write_rgb_png, write_topdown_png};
 use anyhow::Context;
-use racer_sim::driver::PurePursuit;
+use racer_sim::driver::{drive_episode, PurePursuit};
 use racer_sim::env::{EnvShared, RacerEnv};
-use racer_sim::trace::{TraceRow, SIM_TRACE_HEADER};
+use racer_sim::episode::EpisodeStatus;
+use racer_sim::episodes::{Observer, ObserverError};
+use racer_sim::geometry::Vec2;
+use racer_sim::trace::SIM_TRACE_HEADER;
+use racer_sim::vec_env::VecEnv;
+use racer_sim::vector::{ObsBatch, ObsDtype};
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -52,104 +57,114 @@ pub fn run(args: DriveArgs) -> anyhow::Result<()> {
     let shared = EnvShared::with_provider(&cfg, racer_python::PYTHON_REWARDS)
         .with_context(|| format!("building the environment for {}", args.venue.track))?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let mut env = RacerEnv::new(shared.clone(), args.seed, 0, 1);
-    let spec = shared.obs_spec().clone();
-    let mut f = vec![0.0; spec.f32_len];
-    let mut u = vec![0u8; spec.u8_len];
     if let Some(n) = args.frames_sheet {
+        let mut env = RacerEnv::new(shared.clone(), args.seed, 0, 1);
         return write_frames_sheet(&mut env, n, &args.out);
     }
-    env.reset(&mut f, &mut u);
-    let cam = shared
-        .obs_spec()
-        .parts
-        .iter()
-        .find(|p| p.dtype == racer_sim::vector::ObsDtype::U8)
-        .cloned();
-    let cam_cfg = cfg.camera_config();
-    let first_frame = u.clone();
-    let mut best_frame: Option<(f64, Vec<u8>)> = None;
-
+    let camera = cfg
+        .camera_config()
+        .filter(|_| shared.obs_spec().parts.iter().any(|p| p.dtype == ObsDtype::U8));
     let trace_path = args.out.join("sim-trace.csv");
     let mut trace = std::io::BufWriter::new(
         std::fs::File::create(&trace_path).with_context(|| format!("creating {}", trace_path.display()))?,
     );
     writeln!(trace, "{SIM_TRACE_HEADER}")?;
-    let driver = PurePursuit::new(args.speed);
-    let mut trail = vec![];
-    let write_row = |env: &RacerEnv,
-                     reward: f64,
-                     done: bool,
-                     trace: &mut std::io::BufWriter<std::fs::File>|
-     -> std::io::Result<()> {
-        TraceRow {
-            reward,
-            ..env.trace_row(-1, done, 0.0)
-        }
-        .write(trace)
+    let mut lap = LapRecord {
+        trace,
+        trail: Vec::new(),
+        first_frame: Vec::new(),
+        nearest_object_frame: None,
     };
-    write_row(&env, 0.0, false, &mut trace)?;
-    trail.push(racer_sim::geometry::Vec2::new(env.params().x, env.params().y));
-    let mut last = None;
-    for _ in 0..args.max_steps {
-        let car_s = env.track().center().project(env.car().pose.pos).s;
-        let line = driver.choose_line(env.track(), env.world(), car_s);
-        let cmd = driver.command(env.car(), env.shared().car_params(), line);
-        let out = env.step(cmd, &mut f, &mut u)?;
-        write_row(&env, out.reward, out.status.is_done(), &mut trace)?;
-        let p = env.params();
-        trail.push(racer_sim::geometry::Vec2::new(p.x, p.y));
-        if cam.is_some() {
-            // Keep the frame where the next object is nearest while in view, for the picture.
-            if p.object_in_camera {
-                let next = p.closest_objects[1];
-                let loc = p.objects_location[next];
-                let d = ((loc[0] - p.x).powi(2) + (loc[1] - p.y).powi(2)).sqrt();
-                if d > 0.5 && best_frame.as_ref().is_none_or(|(b, _)| d < *b) {
-                    best_frame = Some((d, u.clone()));
-                }
-            }
-        }
-        if out.status.is_done() {
-            last = Some(out);
-            break;
-        }
-    }
-    trace.flush()?;
+    let mut env = VecEnv::from_shared(shared.clone(), 1, args.seed, Some(1));
+    let end = drive_episode(
+        &mut env,
+        &PurePursuit::new(args.speed),
+        args.seed,
+        args.max_steps,
+        &mut lap,
+    )?;
+    lap.trace.flush()?;
+    let env = &env.envs()[0];
     let top = args.out.join("topdown.png");
-    write_topdown_png(&top, env.track(), &trail, env.world().objects())?;
+    write_topdown_png(&top, env.track(), &lap.trail, env.world().objects())?;
     let mut written = vec![trace_path.display().to_string(), top.display().to_string()];
-    if let (Some(c), Some(_)) = (cam_cfg, cam) {
+    if let Some(c) = camera {
         let p0 = args.out.join("camera_start.png");
-        write_camera_png(&p0, &c, &first_frame, 3)?;
+        write_camera_png(&p0, &c, &lap.first_frame, 3)?;
         written.push(p0.display().to_string());
-        if let Some((_, frame)) = best_frame {
+        if let Some((_, frame)) = lap.nearest_object_frame {
             let p1 = args.out.join("camera_object.png");
             write_camera_png(&p1, &c, &frame, 3)?;
             written.push(p1.display().to_string());
         }
     }
     let p = env.params();
-    match last {
-        Some(o) => println!(
+    if end.status.is_done() {
+        println!(
             "{} {}{}: {} after {} steps, progress {:.1} %, {} {:.2} s simulated",
             args.venue.track,
             if args.venue.reverse { "(reversed) " } else { "" },
             args.race.race_type.name(),
-            o.status.as_str(),
+            end.status.as_str(),
             p.steps,
-            p.progress,
-            if o.status == racer_sim::episode::EpisodeStatus::LapComplete {
+            end.progress,
+            if end.status == EpisodeStatus::LapComplete {
                 "lap time"
             } else {
                 "time"
             },
-            env.sim_time()
-        ),
-        None => println!("stopped after {} steps at progress {:.1} %", p.steps, p.progress),
+            end.time
+        );
+    } else {
+        println!("stopped after {} steps at progress {:.1} %", p.steps, end.progress);
     }
     println!("wrote {}", written.join(", "));
     Ok(())
+}
+
+/// What `racer drive` keeps of its one episode, as the runner drives it: the trace, the
+/// car's path and two camera frames.
+struct LapRecord {
+    trace: std::io::BufWriter<std::fs::File>,
+    trail: Vec<Vec2>,
+    /// The prepare step's observation (camera bytes).
+    first_frame: Vec<u8>,
+    /// The frame in which the next object was nearest while in view (over 0.5 m away),
+    /// with that distance, for the picture of an object.
+    nearest_object_frame: Option<(f64, Vec<u8>)>,
+}
+
+impl LapRecord {
+    fn record(&mut self, env: &RacerEnv, done: bool) -> std::io::Result<()> {
+        env.trace_row(-1, done, 0.0).write(&mut self.trace)?;
+        let p = env.params();
+        self.trail.push(Vec2::new(p.x, p.y));
+        Ok(())
+    }
+}
+
+impl Observer<VecEnv> for LapRecord {
+    fn on_reset(&mut self, env: &VecEnv, obs: &ObsBatch) -> Result<(), ObserverError> {
+        self.first_frame = obs.u8_row(0).to_vec();
+        Ok(self.record(&env.envs()[0], false)?)
+    }
+
+    fn on_step(&mut self, env: &VecEnv) -> Result<(), ObserverError> {
+        let batch = env.batch();
+        let done = batch.terminated[0] || batch.truncated[0];
+        let car = &env.envs()[0];
+        self.record(car, done)?;
+        let p = car.params();
+        let frame = batch.obs.u8_row(0);
+        if !frame.is_empty() && p.object_in_camera {
+            let loc = p.objects_location[p.closest_objects[1]];
+            let d = ((loc[0] - p.x).powi(2) + (loc[1] - p.y).powi(2)).sqrt();
+            if d > 0.5 && self.nearest_object_frame.as_ref().is_none_or(|(b, _)| d < *b) {
+                self.nearest_object_frame = Some((d, frame.to_vec()));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// `--frames-sheet N`: N resets, each episode's first frame (the prepare step's observation)
@@ -166,7 +181,7 @@ fn write_frames_sheet(env: &mut RacerEnv, n: usize, out: &std::path::Path) -> an
     let off = spec
         .parts
         .iter()
-        .find(|p| p.dtype == racer_sim::vector::ObsDtype::U8)
+        .find(|p| p.dtype == ObsDtype::U8)
         .map_or(0, |p| p.offset);
     let (mut f, mut u) = (vec![0.0; spec.f32_len], vec![0u8; spec.u8_len]);
     // Stereo frames are two images wide: two to a row keeps the sheet about square.
