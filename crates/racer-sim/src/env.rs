@@ -63,6 +63,34 @@ fn initial_start(cfg: &EnvConfig, index: usize, count: usize) -> (f64, bool) {
     (start, reversed)
 }
 
+fn width_error(asked: f64, e: &crate::track::TrackError) -> ConfigError {
+    ConfigError::Invalid {
+        field: "randomization.track_width".into(),
+        message: format!("{asked} cannot be applied to this track: {e}"),
+    }
+}
+
+/// How far `[randomization] track_width` could widen one track: the variants drawn wider
+/// than `limit` were built at `limit` (their borders would fold over in a tight bend).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackWidthClamp {
+    /// The widest scale the variants asked for (> 1).
+    pub asked: f64,
+    /// The widest scale this track's borders stay valid at (≥ 1), used instead.
+    pub limit: f64,
+}
+
+impl std::fmt::Display for TrackWidthClamp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "randomization.track_width: this track's borders stay valid only up to {:.3}× wide, so \
+             the variants drawn wider (up to {:.3}×) were widened to {:.3}×; narrowing is unchanged",
+            self.limit, self.asked, self.limit
+        )
+    }
+}
+
 /// About the largest width scale in [1, `failing`] that `track` takes (bisection; the
 /// error path only, a few dozen track builds).
 fn widest_scale(track: &Track, failing: f64) -> f64 {
@@ -98,6 +126,9 @@ pub struct EnvShared {
     track_variants: Vec<[Track; 2]>,
     /// `[randomization]`, worked out for the episodes and steps.
     plan: Plan,
+    /// Set when `[randomization] track_width` asked for more widening than this track's
+    /// borders allow.
+    width_clamp: Option<TrackWidthClamp>,
     lidar: Option<Lidar>,
     sector_lidar: bool,
     sector_clip: f32,
@@ -184,27 +215,32 @@ impl EnvShared {
         let forward = Track::resolve(&cfg.world_name, opts)?;
         let reversed = forward.reversed();
         let dr = &cfg.randomization;
-        let floors = dr.floors();
+        let mut floors = dr.floors();
+        let mut width_clamp: Option<TrackWidthClamp> = None;
         let track_variants = if dr.track_width > 0.0 {
             floors
-                .iter()
-                .map(|&(scale, _)| {
-                    let wide = forward.with_width_scale(scale).map_err(|e| {
-                        // Widening is what usually fails (an inner border's zig-zag in a
-                        // tight bend folds over), so say how far this track can go.
-                        let limit = if scale > 1.0 {
-                            format!(
-                                " (this track's borders stay valid up to about {:.3}× wide)",
-                                widest_scale(&forward, scale)
-                            )
-                        } else {
-                            String::new()
-                        };
-                        ConfigError::Invalid {
-                            field: "randomization.track_width".into(),
-                            message: format!("{} is too much for this track{limit}: {e}", dr.track_width),
+                .iter_mut()
+                .map(|(scale, _)| {
+                    let wide = match forward.with_width_scale(*scale) {
+                        Ok(t) => t,
+                        // Widening is what fails on some tracks (an inner border's zig-zag in
+                        // a tight bend folds over): widen this variant as far as the track
+                        // allows instead of refusing the config, and say so.
+                        // One limit for the track (searched up to the widest possible draw),
+                        // so every clamped variant is the same road.
+                        Err(_) if *scale > 1.0 => {
+                            let c = width_clamp.get_or_insert_with(|| TrackWidthClamp {
+                                asked: *scale,
+                                limit: widest_scale(&forward, 1.0 + dr.track_width),
+                            });
+                            c.asked = c.asked.max(*scale);
+                            *scale = c.limit.min(*scale);
+                            forward
+                                .with_width_scale(*scale)
+                                .map_err(|e| width_error(dr.track_width, &e))?
                         }
-                    })?;
+                        Err(e) => return Err(width_error(dr.track_width, &e)),
+                    };
                     let back = wide.reversed();
                     Ok([wide, back])
                 })
@@ -281,6 +317,7 @@ impl EnvShared {
             camera,
             track_variants,
             plan,
+            width_clamp,
             lidar,
             sector_lidar,
             sector_clip: cfg.lidar.sector_clip as f32,
@@ -297,6 +334,11 @@ impl EnvShared {
 
     pub fn config(&self) -> &EnvConfig {
         &self.cfg
+    }
+    /// Whether `[randomization] track_width` had to be limited on this track (see
+    /// [`TrackWidthClamp`]); `None` when every variant is as drawn.
+    pub fn track_width_clamp(&self) -> Option<TrackWidthClamp> {
+        self.width_clamp
     }
     pub fn obs_spec(&self) -> &ObsSpec {
         &self.obs_spec

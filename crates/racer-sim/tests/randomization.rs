@@ -400,15 +400,14 @@ fn a_road_width_the_track_cannot_take_is_an_error() {
     let e = e.expect("too narrow");
     assert!(e.contains("randomization.track_width") && e.contains("wide"), "{e}");
     ok.unwrap();
-    // Widening reInvent2019_wide's hairpin folds its inner border beyond about 1.14×.
-    let e = EnvShared::new(&with("track_width", 0.3))
-        .err()
-        .expect("too wide")
-        .to_string();
-    assert!(
-        e.contains("randomization.track_width") && e.contains("up to about 1.14"),
-        "{e}"
-    );
+    // Widening reInvent2019_wide's hairpin folds its inner border beyond about 1.14×: the
+    // widening is clamped there instead of refused.
+    let clamp = EnvShared::new(&with("track_width", 0.3))
+        .unwrap()
+        .track_width_clamp()
+        .expect("too wide");
+    assert!((1.13..1.15).contains(&clamp.limit), "{clamp:?}");
+    assert!(clamp.to_string().contains("up to 1.14"), "{clamp}");
 }
 
 #[test]
@@ -426,25 +425,58 @@ fn the_shipped_config_builds_on_the_project_tracks() {
 }
 
 #[test]
-fn the_fixed_width_config_is_the_shipped_one_without_road_width_and_builds_where_it_cannot() {
+fn the_shipped_config_builds_on_held_out_tracks_that_cannot_take_its_widening() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
     let full = EnvConfig::from_toml_file(&dir.join("randomization.toml")).unwrap();
+    assert!(full.randomization.track_width > 0.0);
+    // The fixed-width table (kept to reproduce the rows docs/results.md marks *) is the
+    // shipped one without the road width.
     let fixed = EnvConfig::from_toml_file(&dir.join("randomization_fixed_width.toml")).unwrap();
-    assert_eq!(fixed.randomization.track_width, 0.0);
     let mut same = fixed.randomization.clone();
     same.track_width = full.randomization.track_width;
-    assert_eq!(same, full.randomization);
-    // The held-out tracks whose borders fold at 4 % wider roads (configs/generalization.toml).
+    assert_eq!(
+        (fixed.randomization.track_width, same),
+        (0.0, full.randomization.clone())
+    );
+    // The held-out tracks of configs/generalization.toml whose borders fold at 4 % wider
+    // roads: they used to refuse the config (the evaluation could not be built).
     for track in ["LGSWide", "2022_july_open", "dubai_open"] {
-        let on = |c: &EnvConfig| EnvConfig {
+        let cfg = EnvConfig {
             world_name: track.into(),
-            ..c.clone()
+            ..full.clone()
         };
-        let e = EnvShared::new(&on(&full))
-            .err()
-            .map(|e| e.to_string())
-            .unwrap_or_default();
-        assert!(e.contains("randomization.track_width"), "{track}: {e}");
-        EnvShared::new(&on(&fixed)).unwrap_or_else(|e| panic!("{track}: {e}"));
+        let shared = EnvShared::new(&cfg).unwrap_or_else(|e| panic!("{track}: {e}"));
+        let clamp = shared
+            .track_width_clamp()
+            .unwrap_or_else(|| panic!("{track} is clamped"));
+        assert!(clamp.limit >= 1.0 && clamp.limit < clamp.asked, "{track}: {clamp:?}");
     }
+}
+
+#[test]
+fn track_width_is_clamped_per_track_where_the_borders_would_fold() {
+    // red_star_open's borders fold past about 1.003× wide: ±4 % used to refuse the config.
+    let mut cfg = with("track_width", 0.04);
+    cfg.world_name = "red_star_open".into();
+    let shared = EnvShared::new(&cfg).expect("a clamped width builds");
+    let clamp = shared.track_width_clamp().expect("the widening is clamped");
+    assert!(clamp.asked > 1.0 && clamp.asked <= 1.04, "{clamp:?}");
+    assert!((1.0..clamp.asked).contains(&clamp.limit), "{clamp:?}");
+    assert!(shared.track(false).with_width_scale(clamp.limit).is_ok());
+    let message = clamp.to_string();
+    assert!(message.contains("randomization.track_width") && message.contains(&format!("{:.3}", clamp.limit)));
+    // No episode drives a road wider than the limit; narrower ones keep their draw.
+    let spec = shared.obs_spec().clone();
+    let (mut f, mut u) = (vec![0.0; spec.f32_len], vec![0u8; spec.u8_len]);
+    let mut env = RacerEnv::new(shared, 1, 0, 1);
+    let mut scales = Vec::new();
+    for _ in 0..24 {
+        env.reset(&mut f, &mut u);
+        scales.push(env.randomization().track_width_scale);
+    }
+    assert!(scales.iter().all(|&s| (0.96..=clamp.limit).contains(&s)), "{scales:?}");
+    assert!(scales.iter().any(|&s| s < 0.99), "the narrowing is kept: {scales:?}");
+    // A track that takes the widening is not clamped.
+    let wide = EnvShared::new(&with("track_width", 0.04)).unwrap();
+    assert_eq!(wide.track_width_clamp(), None);
 }

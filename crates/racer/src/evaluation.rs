@@ -173,6 +173,9 @@ impl Agent {
     pub fn env_for(&self, cfg: &EnvConfig, what: &str) -> anyhow::Result<std::sync::Arc<EnvShared>> {
         let shared = EnvShared::with_provider(cfg, racer_python::PYTHON_REWARDS)
             .with_context(|| format!("building the {what} env on {}", cfg.world_name))?;
+        if let Some(clamp) = shared.track_width_clamp() {
+            eprintln!("{}: note: {}: {clamp}", self.name, cfg.world_name);
+        }
         check_agent_fits(&self.checkpoint, &self.policy, &shared)?;
         Ok(shared)
     }

@@ -228,6 +228,14 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
     let tracks = EnvShared::new_per_track(&exp.env, racer_python::PYTHON_REWARDS)
         .with_context(|| format!("building the env of `{}`", exp.name))?;
     let shared = Arc::clone(&tracks[0]);
+    // Where `[randomization] track_width` had to be limited: said now, and in config.toml.
+    let width_notes: Vec<String> = tracks
+        .iter()
+        .filter_map(|t| t.track_width_clamp().map(|c| format!("{}: {c}", t.track(false).name())))
+        .collect();
+    for note in &width_notes {
+        eprintln!("{}: note: {note}", exp.name);
+    }
     let eval_protocol = EvalProtocol::training_time(&exp.env, exp.seed, exp.eval_episodes);
     let eval_shared = if exp.eval_episodes > 0 {
         let cfg = evaluation_config(&exp.env, &Venue::AsTrained, &eval_protocol);
@@ -293,7 +301,11 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
             t
         }
     };
-    write_atomic(&dir.join("config.toml"), resolved.to_toml()?.as_bytes())?;
+    let notes: String = width_notes.iter().map(|n| format!("# note: {n}\n")).collect();
+    write_atomic(
+        &dir.join("config.toml"),
+        format!("{notes}{}", resolved.to_toml()?).as_bytes(),
+    )?;
     let mut logger = MetricsLogger::create(dir)?;
     let total = exp.iterations;
     let pb = indicatif::ProgressBar::new(total);

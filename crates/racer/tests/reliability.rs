@@ -417,3 +417,34 @@ fn a_resume_with_other_hyperparameters_is_refused_by_name_and_more_iterations_ar
         "{lrs:?}"
     );
 }
+
+#[test]
+fn a_road_width_the_track_cannot_take_is_clamped_and_said_in_the_runs_config() {
+    let d = tmp("width-clamp");
+    let out = d.join("run");
+    let exp = d.join("exp.toml");
+    // LGSWide's borders fold past about 1.008× wide: ±4 % used to refuse the env.
+    std::fs::write(
+        &exp,
+        "name = \"tiny\"\nnum_envs = 2\nthreads = 1\ndevice = \"cpu\"\niterations = 1\neval_episodes = 0\n\
+         [env]\nworld_name = \"LGSWide\"\nsensor = [\"LIDAR\"]\n[env.randomization]\ntrack_width = 0.04\n\
+         [ppo]\nrollout_steps = 32\nminibatch_size = 32\nepochs = 1\n",
+    )
+    .unwrap();
+    let o = train(&exp, &out, false);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("note: LGSWide: randomization.track_width"),
+        "{}",
+        text(&o)
+    );
+    let config = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(
+        config
+            .starts_with("# note: LGSWide: randomization.track_width: this track's borders stay valid only up to 1.00"),
+        "{config}"
+    );
+    // The note is a comment: the run's config still reads back as it was (a resume works).
+    let o = train(&exp, &out, true);
+    assert!(o.status.success(), "{}", text(&o));
+}
