@@ -128,17 +128,12 @@ def test_the_live_view_in_a_real_browser(racer_bin, tmp_path):
         assert "training" in first.find_element(By.ID, "stats").text
         shot(first, "view_live.png")
 
-        # The analysis page: the newest iteration whose trace holds an episode.
+        # The analysis page opens on the newest iteration whose trace holds an episode.
         first.find_element(By.ID, "tab-analysis").click()
-        wait(first, "trace iterations to choose from", lambda d: len(Select(d.find_element(By.ID, "a-iter")).options) >= 2)
+        drawn = wait(first, "the default analysis", lambda d: state(d, "analysis"))
+        assert drawn["episodes"] > 0, f"the default iteration holds no episode: {drawn}"
         chooser = Select(first.find_element(By.ID, "a-iter"))
-        drawn = None
-        for value in reversed([o.get_attribute("value") for o in chooser.options]):
-            chooser.select_by_value(value)
-            drawn = wait(first, f"iteration {value}'s analysis", lambda d, v=value: (a := state(d, "analysis")) and a["key"].endswith("/" + v) and a)
-            if drawn["episodes"] > 0:
-                break
-        assert drawn["episodes"] > 0, "no trace iteration holds an episode"
+        assert drawn["key"].endswith("/" + chooser.first_selected_option.get_attribute("value")), drawn
         assert drawn["segments"] > 0 and drawn["waypointBars"] > 0 and drawn["actionBars"] > 0, drawn
         rows = first.find_elements(By.CSS_SELECTOR, "#a-episodes tr")
         assert len(rows) == drawn["episodes"] + 1, "one table row per episode under the header"

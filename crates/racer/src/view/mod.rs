@@ -356,7 +356,9 @@ async fn api_track(State(s): State<Arc<ViewState>>, Query(q): Query<TrackQuery>)
 #[derive(Deserialize)]
 struct AnalysisQuery {
     stage: String,
-    iteration: u64,
+    /// None: the newest iteration whose trace holds a finished episode (the newest file is
+    /// often the iteration still being written, with none yet).
+    iteration: Option<u64>,
 }
 
 /// One iteration's analysis (per-episode table, reward per waypoint, actions) with each
@@ -371,7 +373,16 @@ async fn api_analysis(State(s): State<Arc<ViewState>>, Query(q): Query<AnalysisQ
     }
 }
 
-fn analysis_json(dir: &Path, iteration: u64) -> anyhow::Result<serde_json::Value> {
+fn analysis_json(dir: &Path, iteration: Option<u64>) -> anyhow::Result<serde_json::Value> {
+    let iteration = match iteration {
+        Some(i) => i,
+        None => match crate::analysis::last_iteration_with_episodes(dir)? {
+            Some(i) => i,
+            None => *crate::analysis::trace_iterations(dir)?
+                .last()
+                .ok_or_else(|| anyhow::anyhow!("{}: no training sim-trace yet", dir.display()))?,
+        },
+    };
     let a = crate::analysis::analyse(dir, iteration)?;
     let paths: Vec<serde_json::Value> = a
         .episodes
@@ -382,6 +393,7 @@ fn analysis_json(dir: &Path, iteration: u64) -> anyhow::Result<serde_json::Value
         })
         .collect();
     Ok(serde_json::json!({
+        "iteration": iteration,
         "analysis": a.analysis,
         "paths": paths,
         "track": crate::analysis::track_outline(&a.track),
