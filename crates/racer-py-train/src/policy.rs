@@ -9,7 +9,7 @@ use pyo3::types::PyDict;
 use racer_rl::checkpoint::LoadedPolicy;
 use racer_rl::policy::{ActionKind, ObsTensors};
 use racer_rl::DeviceChoice;
-use racer_sim::vector::{ObsBatch, ObsDtype};
+use racer_sim::{ObsBatch, ObsDtype};
 use std::path::PathBuf;
 use tch::Kind;
 

@@ -7,10 +7,10 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use racer_rl::{evaluate, DeviceChoice, PolicyConfig, PpoConfig, Trainer as RlTrainer, TrainerConfig};
 use racer_sim::config::EnvConfig;
-use racer_sim::env::EnvShared;
 use racer_sim::scenario::{evaluation_config, evaluation_env, EvalProtocol, Venue};
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::VectorEnv;
+use racer_sim::EnvShared;
+use racer_sim::VecEnv;
+use racer_sim::VectorEnv;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -175,7 +175,7 @@ impl Trainer {
             dir
         };
         let t = py.detach(|| RlTrainer::resume(Path::new(&json))).map_err(rl_error)?;
-        racer_sim::vector::check_spaces_fit(
+        racer_sim::check_spaces_fit(
             (t.observation_spec(), t.action_spec()),
             (self.shared.obs_spec(), &self.shared.action_space().spec()),
         )

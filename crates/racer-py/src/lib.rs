@@ -15,10 +15,10 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use racer_python::PythonReward;
 use racer_sim::config::EnvConfig;
-use racer_sim::env::EnvShared;
 use racer_sim::geometry::Pose;
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::{ActionSpec, Actions, ObsDtype, VectorEnv};
+use racer_sim::EnvShared;
+use racer_sim::VecEnv;
+use racer_sim::{ActionSpec, Actions, ObsDtype, VectorEnv};
 use std::time::Duration;
 
 /// `(env index, episode return, length, {metric: value})` of an ended episode.
@@ -138,7 +138,7 @@ impl Sim {
             ));
         };
         result.map_err(|e| match e {
-            racer_sim::vector::EnvError::Reward(f) => PyRuntimeError::new_err(f.to_string()),
+            racer_sim::EnvError::Reward(f) => PyRuntimeError::new_err(f.to_string()),
             other => value_error(other),
         })?;
         Ok(self.env.batch().finished.iter().map(|f| f.env_index).collect())
@@ -163,7 +163,7 @@ impl Sim {
         let b = me.env.batch();
         let n = me.env.num_envs();
         let container = this.clone().into_any();
-        let parts = |batch: &racer_sim::vector::ObsBatch| -> PyResult<Vec<Bound<'py, PyAny>>> {
+        let parts = |batch: &racer_sim::ObsBatch| -> PyResult<Vec<Bound<'py, PyAny>>> {
             spec.parts
                 .iter()
                 .map(|p| {

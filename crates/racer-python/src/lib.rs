@@ -25,8 +25,8 @@
 use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
-use racer_sim::params::RewardParams;
 use racer_sim::reward::{RewardError, RewardFactory, RewardFn, RewardInput, RewardProvider};
+use racer_sim::RewardParams;
 use std::ffi::CString;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -50,7 +50,7 @@ impl RewardProvider for PythonRewardProvider {
 }
 
 /// A loaded Python reward function: the callable and its time limit. One per
-/// [`racer_sim::env::EnvShared`]; every env gets its own [`RewardFn`] from it.
+/// [`racer_sim::EnvShared`]; every env gets its own [`RewardFn`] from it.
 pub struct PythonReward {
     func: Py<PyAny>,
     /// Where it came from, for messages (`rewards/my_reward.py`, `<callable f>`).
@@ -336,7 +336,7 @@ fn params_dict_with<'py>(py: Python<'py>, p: &RewardParams, waypoints: &[Py<PyTu
 #[cfg(test)]
 mod tests {
     use super::*;
-    use racer_sim::episode::EpisodeStatus;
+    use racer_sim::EpisodeStatus;
 
     fn input(p: &RewardParams) -> RewardInput<'_> {
         RewardInput {

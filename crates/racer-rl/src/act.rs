@@ -1,7 +1,7 @@
 //! Acting: one batched no-grad forward for N envs, then sampling, argmax or the mean, with
 //! a recurrent policy's memory and a frame stack per env.
 
-use racer_sim::vector::{Actions, ObsBatch};
+use racer_sim::{Actions, ObsBatch};
 use rand::Rng;
 use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;

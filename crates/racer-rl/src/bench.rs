@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use racer_sim::vector::{ActionSpec, ObsDtype, ObsSpec};
+use racer_sim::{ActionSpec, ObsDtype, ObsSpec};
 use tch::{nn, Kind, Tensor};
 
 use crate::adam::Adam;

@@ -12,7 +12,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use racer_sim::vector::{ActionSpec, ObsSpec};
+use racer_sim::{ActionSpec, ObsSpec};
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 use tch::{nn, Tensor};
@@ -453,7 +453,7 @@ impl Trainer {
             path: json.into(),
             what,
         };
-        racer_sim::vector::check_spaces_fit(
+        racer_sim::check_spaces_fit(
             (&meta.observation_spec, &meta.action_spec),
             (&self.obs_spec, &self.action_spec),
         )

@@ -1,6 +1,6 @@
 //! The learner's error type.
 
-use racer_sim::vector::EnvError;
+use racer_sim::EnvError;
 
 /// Everything that can go wrong in racer-rl. User input (configs, checkpoints, specs) is
 /// reported here, never by a panic.

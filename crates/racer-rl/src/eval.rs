@@ -1,8 +1,8 @@
 //! Evaluation: a policy as a [`Driver`] of racer-sim's episode runner, and the summary of
 //! the episodes it drives.
 
-use racer_sim::episodes::{run_episodes, Driver, EpisodePlan};
-use racer_sim::vector::{Actions, EpisodeSummary, ObsBatch, VectorEnv};
+use racer_sim::{run_episodes, Driver, EpisodePlan};
+use racer_sim::{Actions, EpisodeSummary, ObsBatch, VectorEnv};
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
 
@@ -81,7 +81,7 @@ pub fn evaluate(
 ) -> Result<EvalStats, RlError> {
     let mut driver = PolicyDriver::new(policy, device, deterministic, seed);
     let finished = run_episodes(env, &mut driver, &EpisodePlan::new(episodes, seed), &mut ()).map_err(|e| match e {
-        racer_sim::episodes::RunError::Env(e) => RlError::Env(e),
+        racer_sim::RunError::Env(e) => RlError::Env(e),
         other => RlError::Config(other.to_string()),
     })?;
     Ok(EvalStats::of(&finished))

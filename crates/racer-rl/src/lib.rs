@@ -1,6 +1,6 @@
 //! racer-rl: the PPO learner of racer (paper §3, Algorithm 1, Table 3).
 //!
-//! The learner talks to environments only through [`racer_sim::vector::VectorEnv`]. One
+//! The learner talks to environments only through [`racer_sim::VectorEnv`]. One
 //! iteration, in the paper's order ([`Trainer::train_iteration`]): collect a fixed-length
 //! rollout from N envs ([`rollout`]), bootstrap truncations and compute GAE ([`gae`]), run
 //! `epochs` of shuffled minibatch updates with the clipped surrogate, clipped value loss and

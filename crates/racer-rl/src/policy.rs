@@ -14,7 +14,7 @@
 //! biases 0 (CleanRL's `layer_init`). Variable names (`encoder.stereo.left.conv1.weight`,
 //! `actor.out.bias`, `actor.log_std`, …) are the checkpoint contract: see [`Policy::layout`].
 
-use racer_sim::vector::{ActionSpec, ObsDtype, ObsPart, ObsSpec};
+use racer_sim::{ActionSpec, ObsDtype, ObsPart, ObsSpec};
 use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Kind, Tensor};
@@ -201,8 +201,8 @@ pub struct ObsTensors {
 }
 
 impl ObsTensors {
-    /// Uploads an [`racer_sim::vector::ObsBatch`].
-    pub fn from_batch(batch: &racer_sim::vector::ObsBatch, device: tch::Device) -> Self {
+    /// Uploads an [`racer_sim::ObsBatch`].
+    pub fn from_batch(batch: &racer_sim::ObsBatch, device: tch::Device) -> Self {
         let n = batch.num_envs as i64;
         ObsTensors {
             f32: Tensor::from_slice(&batch.f32_data)

@@ -5,7 +5,7 @@
 
 use std::time::Instant;
 
-use racer_sim::vector::{ActionSpec, ObsBatch, ObsSpec, VectorEnv};
+use racer_sim::{ActionSpec, ObsBatch, ObsSpec, VectorEnv};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
@@ -143,7 +143,7 @@ impl Trainer {
     }
 
     fn check_env(&self, env: &dyn VectorEnv) -> Result<(), RlError> {
-        racer_sim::vector::check_spaces_fit(
+        racer_sim::check_spaces_fit(
             (&self.obs_spec, &self.action_spec),
             (env.observation_spec(), env.action_spec()),
         )

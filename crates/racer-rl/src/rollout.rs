@@ -2,7 +2,7 @@
 //! `obs`, `actions`, `logprobs`, `rewards`, `dones`, `values`). Images stay u8 here
 //! (2048 × 38 400 bytes for the paper's stereo pair) and are converted per minibatch.
 
-use racer_sim::vector::{ActionSpec, ObsBatch, ObsSpec};
+use racer_sim::{ActionSpec, ObsBatch, ObsSpec};
 use tch::{Device, Tensor};
 
 use crate::policy::ObsTensors;

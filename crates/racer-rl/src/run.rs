@@ -12,7 +12,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use racer_sim::vector::VectorEnv;
+use racer_sim::VectorEnv;
 
 use crate::eval::{evaluate, EvalStats};
 use crate::metrics::MetricsLogger;

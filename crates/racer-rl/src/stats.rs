@@ -3,7 +3,7 @@
 
 use std::collections::VecDeque;
 
-use racer_sim::vector::EpisodeSummary;
+use racer_sim::EpisodeSummary;
 use serde::{Deserialize, Serialize};
 
 /// Diagnostics of one gradient step.

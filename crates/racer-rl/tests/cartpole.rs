@@ -5,7 +5,7 @@
 use racer_rl::envs::{CartPole, Target1D};
 use racer_rl::policy::{PolicyConfig, Precision};
 use racer_rl::{evaluate, DeviceChoice, PpoConfig, Trainer, TrainerConfig};
-use racer_sim::vector::VectorEnv;
+use racer_sim::VectorEnv;
 
 /// rl-zoo's CartPole-v1 PPO hyperparameters (a test config, not the paper's defaults).
 fn cartpole_config(seed: u64) -> TrainerConfig {

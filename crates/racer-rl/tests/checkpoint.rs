@@ -6,7 +6,7 @@ use racer_rl::envs::CartPole;
 use racer_rl::policy::{ObsTensors, PolicyConfig};
 use racer_rl::reward_scale::RunningMeanStd;
 use racer_rl::{DeviceChoice, LoadMode, PpoConfig, RlError, Trainer, TrainerConfig};
-use racer_sim::vector::{ActionSpec, ObsBatch, ObsDtype, ObsSpec, VectorEnv};
+use racer_sim::{ActionSpec, ObsBatch, ObsDtype, ObsSpec, VectorEnv};
 use tch::Tensor;
 
 fn small_config(seed: u64) -> TrainerConfig {

@@ -4,7 +4,7 @@
 use racer_rl::bench::{bench_learner, paper_obs_spec};
 use racer_rl::policy::{PolicyConfig, Precision};
 use racer_rl::{DeviceChoice, PpoConfig, Trainer, TrainerConfig};
-use racer_sim::vector::{
+use racer_sim::{
     check_action_batch, ActionSpec, Actions, EnvError, EpisodeSummary, ObsBatch, ObsSpec, StepBatch, VectorEnv,
 };
 

@@ -6,8 +6,8 @@
 
 use racer_rl::{evaluate, DeviceChoice, PpoConfig, Trainer, TrainerConfig};
 use racer_sim::config::EnvConfig;
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::{Actions, VectorEnv};
+use racer_sim::VecEnv;
+use racer_sim::{Actions, VectorEnv};
 use rand::{Rng, SeedableRng};
 
 fn env_config() -> EnvConfig {

@@ -6,7 +6,7 @@
 use racer_rl::envs::CueRecall;
 use racer_rl::policy::PolicyConfig;
 use racer_rl::{evaluate, DeviceChoice, PpoConfig, Trainer, TrainerConfig};
-use racer_sim::vector::VectorEnv;
+use racer_sim::VectorEnv;
 
 /// libtorch's random generator (initial weights) is global to the process: tests that train
 /// take this lock so that each one's weights come from its own seed alone.

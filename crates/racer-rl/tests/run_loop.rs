@@ -4,7 +4,7 @@
 use racer_rl::envs::CartPole;
 use racer_rl::policy::PolicyConfig;
 use racer_rl::{run, DeviceChoice, MetricsLogger, PpoConfig, RunOptions, Trainer, TrainerConfig};
-use racer_sim::vector::VectorEnv;
+use racer_sim::VectorEnv;
 
 #[test]
 fn run_logs_evaluates_and_checkpoints() {

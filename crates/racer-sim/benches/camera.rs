@@ -3,8 +3,8 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use racer_sim::camera::{CameraConfig, CameraRenderer};
 use racer_sim::geometry::{Pose, Vec2};
-use racer_sim::scene::{ObjectKind, SceneObject};
 use racer_sim::track::{LoadOptions, Track};
+use racer_sim::{ObjectKind, SceneObject};
 
 fn camera(c: &mut Criterion) {
     let track = Track::builtin("reInvent2019_wide", LoadOptions::default()).expect("built-in track");

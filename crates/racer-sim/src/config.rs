@@ -33,7 +33,7 @@
 //! racer's own options (no simapp key): `max_steps` (100 000), `immobilized_steps` (15),
 //! `immobilized_distance` (0.0003 m), `step_seconds` (1/15), `sanitize_waypoints` (true),
 //! `reward_function` (`time_trial`), and the `[car]`, `[lidar]`, `[camera]` and
-//! `[randomization]` tables (the last all off by default; see [`crate::randomization`]).
+//! `[randomization]` tables (the last all off by default; see [`crate::RandomizationConfig`]).
 //! `[car] model` is `"kinematic"` (default: no slip) or `"dynamic"` (tyre slip and a grip
 //! limit, with the keys `mass`, `yaw_inertia`, `cg_x`, `friction`, `cornering_stiffness`,
 //! `dynamic_substeps`; see `car/dynamic.rs`).

@@ -998,7 +998,7 @@ impl RacerEnv {
 /// The simapp's `cameras/frustum.py` test for `object_in_camera`: a floor point is inside
 /// the front camera's frustum (near 0.2 m, far 300 m, horizontal FOV 1.13 rad, aspect
 /// 480/640), camera at (0.145, 0, 0.130) m on the car, pitched 15° down.
-pub fn in_camera_frustum(car: &Pose, point: Vec2) -> bool {
+pub(crate) fn in_camera_frustum(car: &Pose, point: Vec2) -> bool {
     const NEAR: f64 = 0.2;
     const FAR: f64 = 300.0;
     const HFOV: f64 = 1.13;
@@ -1021,7 +1021,7 @@ pub fn in_camera_frustum(car: &Pose, point: Vec2) -> bool {
 
 /// A seed for env `index` that differs in every bit pattern from its neighbours'
 /// (SplitMix64 finaliser over seed and index).
-pub fn mix_seed(seed: u64, index: u64) -> u64 {
+pub(crate) fn mix_seed(seed: u64, index: u64) -> u64 {
     let mut z = seed ^ index.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);

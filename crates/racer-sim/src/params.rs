@@ -26,7 +26,7 @@ pub struct RewardParams {
     pub waypoints: Arc<Vec<[f64; 2]>>,
     /// `[prev, next]` waypoint indices bracketing the model point's projection.
     pub closest_waypoints: [usize; 2],
-    /// Percentage of the lap completed, ≤ 100 (§ [`compute_progress`]).
+    /// Percentage of the lap completed, ≤ 100 (the simapp's formula: `compute_progress`).
     pub progress: f64,
     /// Steps since reset; 1 on the prepare step. A float, as in the simapp.
     pub steps: f64,
@@ -63,7 +63,7 @@ pub struct RewardParams {
 /// centreline projection `ndist`, the episode's start `start_ndist` and the previous
 /// step's progress (0 after a step where progress reached 100). Handles the finish line:
 /// crossing it forward keeps counting up, crossing it backwards goes negative.
-pub fn compute_progress(ndist: f64, start_ndist: f64, prev_progress: f64) -> f64 {
+pub(crate) fn compute_progress(ndist: f64, start_ndist: f64, prev_progress: f64) -> f64 {
     let mut p = 100.0 * (ndist - start_ndist);
     if p <= 0.0 {
         p += 100.0;

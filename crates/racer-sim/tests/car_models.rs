@@ -4,8 +4,8 @@
 
 use racer_sim::car::CarModel;
 use racer_sim::config::{CarConfig, EnvConfig};
-use racer_sim::driver::fastest_lapping_speed;
-use racer_sim::env::EnvShared;
+use racer_sim::fastest_lapping_speed;
+use racer_sim::EnvShared;
 
 const TRACKS: [&str; 3] = ["reInvent2019_wide", "reInvent2019_track", "Vegas_track"];
 

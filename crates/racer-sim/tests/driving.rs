@@ -3,11 +3,11 @@
 //! reported as crashes.
 
 use racer_sim::config::{EnvConfig, Sensor};
-use racer_sim::driver::{drive_episode, PurePursuit};
-use racer_sim::env::{EnvShared, RacerEnv};
-use racer_sim::episode::EpisodeStatus;
 use racer_sim::scenario::RaceType;
-use racer_sim::vec_env::VecEnv;
+use racer_sim::EpisodeStatus;
+use racer_sim::VecEnv;
+use racer_sim::{drive_episode, PurePursuit};
+use racer_sim::{EnvShared, RacerEnv};
 
 const TRACKS: [&str; 3] = ["reInvent2019_wide", "reInvent2019_track", "Vegas_track"];
 

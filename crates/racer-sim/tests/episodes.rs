@@ -4,11 +4,11 @@
 //! over every track.
 
 use racer_sim::config::EnvConfig;
-use racer_sim::env::{EnvShared, RacerEnv};
-use racer_sim::episodes::{run_episodes, AtEpisodeEnd, Driver, EpisodePlan, Observer, ObserverError};
 use racer_sim::scenario::{evaluation_config, evaluation_env, EvalProtocol, RaceType, Venue};
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::{Actions, EpisodeSummary, ObsBatch, VectorEnv};
+use racer_sim::VecEnv;
+use racer_sim::{run_episodes, AtEpisodeEnd, Driver, EpisodePlan, Observer, ObserverError};
+use racer_sim::{Actions, EpisodeSummary, ObsBatch, VectorEnv};
+use racer_sim::{EnvShared, RacerEnv};
 
 /// Every env takes the same action (index into the paper's five: 0 hard left … 2 straight).
 struct Constant(Vec<i64>);

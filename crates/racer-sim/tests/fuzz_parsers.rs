@@ -10,10 +10,10 @@
 use proptest::prelude::*;
 use proptest::test_runner::TestCaseError;
 use racer_sim::config::EnvConfig;
-use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::scenario::RaceType;
 use racer_sim::track::{LoadOptions, Track, MAX_COORDINATE};
-use racer_sim::vector::Actions;
+use racer_sim::Actions;
+use racer_sim::{EnvShared, RacerEnv};
 use std::time::{Duration, Instant};
 
 /// Inputs generated per fuzz target (there are six targets). `RACER_FUZZ_CASES=<n>` runs

@@ -1,10 +1,10 @@
 //! Reward parameters computed by the environment for known poses and drives.
 
 use racer_sim::config::{EnvConfig, Sensor};
-use racer_sim::driver::PurePursuit;
-use racer_sim::env::{EnvShared, RacerEnv};
-use racer_sim::episode::EpisodeStatus;
 use racer_sim::geometry::Pose;
+use racer_sim::EpisodeStatus;
+use racer_sim::PurePursuit;
+use racer_sim::{EnvShared, RacerEnv};
 
 fn env(track: &str, reverse: bool, start: f64) -> RacerEnv {
     let cfg = EnvConfig {

@@ -4,10 +4,10 @@
 
 use racer_sim::car::Command;
 use racer_sim::config::{EnvConfig, Sensor};
-use racer_sim::driver::PurePursuit;
-use racer_sim::env::{EnvShared, RacerEnv};
-use racer_sim::episode::EpisodeStatus;
 use racer_sim::scenario::RaceType;
+use racer_sim::EpisodeStatus;
+use racer_sim::PurePursuit;
+use racer_sim::{EnvShared, RacerEnv};
 
 fn race_config(race: RaceType) -> EnvConfig {
     let mut cfg = EnvConfig {

@@ -4,11 +4,11 @@
 
 use racer_sim::car::CarModel;
 use racer_sim::config::{EnvConfig, RandomizationConfig, Sensor};
-use racer_sim::driver::PurePursuit;
-use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::scenario::RaceType;
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::{Actions, VectorEnv};
+use racer_sim::PurePursuit;
+use racer_sim::VecEnv;
+use racer_sim::{Actions, VectorEnv};
+use racer_sim::{EnvShared, RacerEnv};
 use rand::{Rng, SeedableRng};
 
 /// FNV-1a over bytes: a fingerprint of a run's observations.

@@ -3,10 +3,10 @@
 
 use racer_sim::car::Command;
 use racer_sim::config::EnvConfig;
-use racer_sim::env::EnvShared;
 use racer_sim::scenario::RaceType;
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::{Actions, EnvError, VectorEnv};
+use racer_sim::EnvShared;
+use racer_sim::VecEnv;
+use racer_sim::{Actions, EnvError, VectorEnv};
 use rand::{Rng, SeedableRng};
 
 fn run(cfg: &EnvConfig, threads: usize, steps: usize) -> (Vec<u8>, Vec<f32>, Vec<f32>, usize) {
@@ -293,8 +293,8 @@ fn the_traced_env_writes_whole_episodes_each_opening_with_prepare() {
 
 #[test]
 fn a_tap_sees_its_envs_observations_as_the_batch_holds_them() {
-    use racer_sim::env::RacerEnv;
-    use racer_sim::vec_env::{EnvObs, EnvTap};
+    use racer_sim::RacerEnv;
+    use racer_sim::{EnvObs, EnvTap};
     use std::sync::{Arc, Mutex};
     /// Copies what it is shown, so the test can compare it with the batch.
     #[derive(Default)]
@@ -318,8 +318,7 @@ fn a_tap_sees_its_envs_observations_as_the_batch_holds_them() {
     let tap = Arc::new(Mutex::new(Copy::default()));
     env.tap_env(2, Arc::clone(&tap) as _);
     let (fl, ul) = (env.shared().obs_spec().f32_len, env.shared().obs_spec().u8_len);
-    let row =
-        |b: &racer_sim::vector::ObsBatch| (b.f32_data[2 * fl..3 * fl].to_vec(), b.u8_data[2 * ul..3 * ul].to_vec());
+    let row = |b: &racer_sim::ObsBatch| (b.f32_data[2 * fl..3 * fl].to_vec(), b.u8_data[2 * ul..3 * ul].to_vec());
     let first = row(env.reset(11));
     assert_eq!(tap.lock().unwrap().starts, vec![first]);
     let mut ends = 0;

@@ -28,13 +28,13 @@ use anyhow::Context;
 use racer_rl::checkpoint::LoadedPolicy;
 use racer_rl::eval::PolicyDriver;
 use racer_sim::config::EnvConfig;
-use racer_sim::env::EnvShared;
-use racer_sim::episode::EpisodeStatus;
-use racer_sim::episodes::{run_episodes, AtEpisodeEnd, Driver, EpisodePlan, Observer, ObserverError};
 use racer_sim::scenario::{evaluation_config, evaluation_env, EvalProtocol, RaceType, Venue};
 use racer_sim::trace::TraceRow;
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::{Actions, EpisodeSummary, ObsBatch};
+use racer_sim::EnvShared;
+use racer_sim::EpisodeStatus;
+use racer_sim::VecEnv;
+use racer_sim::{run_episodes, AtEpisodeEnd, Driver, EpisodePlan, Observer, ObserverError};
+use racer_sim::{Actions, EpisodeSummary, ObsBatch};
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
@@ -266,7 +266,7 @@ pub fn agent_env_config(checkpoint: &Path, config: Option<&Path>) -> anyhow::Res
 /// The one check between a checkpoint's network and an env it is about to drive (eval, the
 /// pipeline's final evaluation, video): the error names the sensor or size that differs.
 pub fn check_agent_fits(checkpoint: &Path, policy: &LoadedPolicy, env: &EnvShared) -> anyhow::Result<()> {
-    racer_sim::vector::check_spaces_fit(
+    racer_sim::check_spaces_fit(
         (policy.observation_spec(), policy.action_spec()),
         (env.obs_spec(), &env.action_space().spec()),
     )

@@ -41,8 +41,8 @@
 use anyhow::{anyhow, bail, Context};
 use racer_rl::{DeviceChoice, PolicyConfig, PpoConfig};
 use racer_sim::config::{ConfigError, EnvConfig};
-use racer_sim::env::EnvShared;
 use racer_sim::scenario::RaceType;
+use racer_sim::EnvShared;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -395,10 +395,10 @@ impl Experiment {
             ));
         }
         EnvShared::new_per_track(&self.env, racer_python::PYTHON_REWARDS).map_err(|e| {
-            if let racer_sim::env::EnvBuildError::Reward(r) = &e {
+            if let racer_sim::EnvBuildError::Reward(r) = &e {
                 return err("env.reward_function", format!("= {:?}: {r}", self.env.reward_function));
             }
-            if let racer_sim::env::EnvBuildError::ExtraTrack { index, error } = &e {
+            if let racer_sim::EnvBuildError::ExtraTrack { index, error } = &e {
                 return err(
                     &format!("env.extra_world_names[{index}]"),
                     format!("= {:?}: {error}", self.env.extra_world_names[*index]),
@@ -888,7 +888,7 @@ ppo.learning_rate = 1e-3
             let mut env = racer_sim::scenario::evaluation_config(&e.env, &venue, &protocol);
             // The sensors, car and randomisation are what is checked, not the Python reward.
             env.reward_function = "time_trial".into();
-            racer_sim::env::EnvShared::new(&env).unwrap_or_else(|err| panic!("{} on {}: {err}", c.agent, c.track));
+            racer_sim::EnvShared::new(&env).unwrap_or_else(|err| panic!("{} on {}: {err}", c.agent, c.track));
         }
     }
 
@@ -903,7 +903,7 @@ ppo.learning_rate = 1e-3
         // agents train on a Python reward, checked when it is read.)
         let gen = Manifest::from_file(&root.join("generalization.toml")).unwrap();
         let trainer = |e: &Experiment| {
-            let shared = racer_sim::env::EnvShared::with_provider(&e.env, racer_python::PYTHON_REWARDS).unwrap();
+            let shared = racer_sim::EnvShared::with_provider(&e.env, racer_python::PYTHON_REWARDS).unwrap();
             let cfg = TrainerConfig {
                 ppo: e.ppo.clone(),
                 policy: e.policy.clone(),
@@ -961,7 +961,7 @@ ppo.learning_rate = 1e-3
     /// reward files are checked as it is read.
     fn manifest_from_a_stand_in(name: &str, trained: &str) -> Manifest {
         use racer_rl::{Trainer, TrainerConfig};
-        use racer_sim::vector::VectorEnv;
+        use racer_sim::VectorEnv;
         let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs").join(name);
         let dir = std::env::temp_dir().join(format!("racer-stand-in-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);

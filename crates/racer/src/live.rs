@@ -13,10 +13,10 @@
 //! printed: the view must never stop or slow a run.
 
 use base64::Engine;
-use racer_sim::env::RacerEnv;
 use racer_sim::geometry::Vec2;
-use racer_sim::vec_env::{EnvObs, EnvTap};
-use racer_sim::vector::{ObsDtype, ObsPart};
+use racer_sim::RacerEnv;
+use racer_sim::{EnvObs, EnvTap};
+use racer_sim::{ObsDtype, ObsPart};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime};
@@ -198,8 +198,8 @@ impl LiveTap {
                 .iter()
                 .map(|o| ObjectView {
                     kind: match o.kind {
-                        racer_sim::scene::ObjectKind::Box => "box",
-                        racer_sim::scene::ObjectKind::BotCar => "bot",
+                        racer_sim::ObjectKind::Box => "box",
+                        racer_sim::ObjectKind::BotCar => "bot",
                     },
                     corners: corners(o.footprint()),
                 })

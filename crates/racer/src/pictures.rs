@@ -5,8 +5,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use racer_sim::camera::{CameraConfig, CameraKind};
 use racer_sim::geometry::{OrientedRect, Vec2};
-use racer_sim::scene::{ObjectKind, SceneObject};
 use racer_sim::track::Track;
+use racer_sim::{ObjectKind, SceneObject};
 use std::path::Path;
 
 /// DejaVu Sans (see assets/DejaVuSans-LICENSE.txt), embedded so that text in PNGs needs

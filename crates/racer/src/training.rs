@@ -34,10 +34,10 @@ use crate::simtrace::TrainingTraces;
 use anyhow::{bail, Context};
 use racer_rl::run::{run, EnvFactory, RunOptions};
 use racer_rl::{MetricsLogger, Trainer, TrainerConfig};
-use racer_sim::env::EnvShared;
 use racer_sim::scenario::{evaluation_config, evaluation_env, EvalProtocol, Venue};
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::VectorEnv;
+use racer_sim::EnvShared;
+use racer_sim::VecEnv;
+use racer_sim::VectorEnv;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 

@@ -4,8 +4,8 @@
 use racer_rl::policy::PolicyConfig;
 use racer_rl::{DeviceChoice, Trainer, TrainerConfig};
 use racer_sim::config::EnvConfig;
-use racer_sim::env::EnvShared;
 use racer_sim::track::{builtin_track_names, LoadOptions, Track};
+use racer_sim::EnvShared;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

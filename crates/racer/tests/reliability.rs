@@ -6,7 +6,7 @@
 use racer_rl::policy::PolicyConfig;
 use racer_rl::{DeviceChoice, Trainer, TrainerConfig};
 use racer_sim::config::EnvConfig;
-use racer_sim::env::EnvShared;
+use racer_sim::EnvShared;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};

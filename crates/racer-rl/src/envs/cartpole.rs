@@ -1,7 +1,7 @@
 //! CartPole-v1 with gymnasium's exact dynamics (`gymnasium/envs/classic_control/cartpole.py`,
 //! Euler integration) and its `TimeLimit` of 500 steps, vectorised with same-step auto-reset.
 
-use racer_sim::vector::{
+use racer_sim::{
     check_action_batch, ActionSpec, Actions, EnvError, EpisodeSummary, ObsBatch, ObsDtype, ObsSpec, StepBatch,
     VectorEnv,
 };

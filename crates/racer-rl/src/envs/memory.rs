@@ -6,7 +6,7 @@
 //! whatever the cue, so a policy of the current observation alone is right half the time;
 //! one that remembers the first observation is always right.
 
-use racer_sim::vector::{
+use racer_sim::{
     check_action_batch, ActionSpec, Actions, EnvError, EpisodeSummary, ObsBatch, ObsDtype, ObsSpec, StepBatch,
     VectorEnv,
 };

@@ -1,4 +1,4 @@
-//! Small reference environments behind the same [`racer_sim::vector::VectorEnv`] interface
+//! Small reference environments behind the same [`racer_sim::VectorEnv`] interface
 //! as the racing simulator, used by the learner's smoke tests.
 
 pub mod cartpole;

@@ -3,7 +3,7 @@
 //! clips); reward −(a − t)²; every episode terminates after its one step. The optimal policy
 //! a = t earns 0; a policy that ignores t earns about −1/3 at best.
 
-use racer_sim::vector::{
+use racer_sim::{
     check_action_batch, ActionSpec, Actions, EnvError, EpisodeSummary, ObsBatch, ObsDtype, ObsSpec, StepBatch,
     VectorEnv,
 };

@@ -6,8 +6,8 @@ use racer_rl::bench::{bench_learner, paper_forward_flops, ppo_iteration_flops};
 use racer_rl::policy::{ConvLayout, Precision};
 use racer_rl::{DeviceChoice, PpoConfig, Trainer, TrainerConfig};
 use racer_sim::config::EnvConfig;
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::VectorEnv;
+use racer_sim::VecEnv;
+use racer_sim::VectorEnv;
 use std::time::Instant;
 
 #[derive(clap::Args)]

@@ -3,10 +3,10 @@
 use anyhow::Context;
 use racer_python::PythonReward;
 use racer_sim::config::{EnvConfig, Sensor};
-use racer_sim::env::EnvShared;
 use racer_sim::scenario::RaceType;
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::{Actions, VectorEnv};
+use racer_sim::EnvShared;
+use racer_sim::VecEnv;
+use racer_sim::{Actions, VectorEnv};
 use rand::{Rng, SeedableRng};
 use std::time::{Duration, Instant};
 

@@ -5,14 +5,14 @@
 use super::load_env_config;
 use crate::pictures::{camera_rgb, write_camera_png, write_rgb_png, write_topdown_png};
 use anyhow::Context;
-use racer_sim::driver::{drive_episode, PurePursuit};
-use racer_sim::env::{EnvShared, RacerEnv};
-use racer_sim::episode::EpisodeStatus;
-use racer_sim::episodes::{Observer, ObserverError};
 use racer_sim::geometry::Vec2;
 use racer_sim::trace::SIM_TRACE_HEADER;
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::{ObsBatch, ObsDtype};
+use racer_sim::EpisodeStatus;
+use racer_sim::VecEnv;
+use racer_sim::{drive_episode, PurePursuit};
+use racer_sim::{EnvShared, RacerEnv};
+use racer_sim::{ObsBatch, ObsDtype};
+use racer_sim::{Observer, ObserverError};
 use std::io::Write;
 use std::path::PathBuf;
 

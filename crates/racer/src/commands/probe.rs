@@ -2,9 +2,9 @@
 
 use anyhow::{bail, Context};
 use racer_sim::config::{EnvConfig, Sensor};
-use racer_sim::env::{EnvShared, RacerEnv};
 use racer_sim::geometry::Pose;
 use racer_sim::track::MAX_COORDINATE;
+use racer_sim::{EnvShared, RacerEnv};
 use std::io::{BufRead, Write};
 
 #[derive(clap::Args)]

@@ -12,14 +12,14 @@ use racer_rl::checkpoint::LoadedPolicy;
 use racer_rl::eval::PolicyDriver;
 use racer_rl::DeviceChoice;
 use racer_sim::config::EnvConfig;
-use racer_sim::env::{EnvShared, RacerEnv};
-use racer_sim::episode::EpisodeStatus;
-use racer_sim::episodes::{run_episodes, EpisodePlan, Observer, ObserverError};
 use racer_sim::geometry::{OrientedRect, Vec2};
 use racer_sim::scenario::race_config;
-use racer_sim::scene::SceneObject;
-use racer_sim::vec_env::VecEnv;
-use racer_sim::vector::{ObsBatch, ObsDtype};
+use racer_sim::EpisodeStatus;
+use racer_sim::SceneObject;
+use racer_sim::VecEnv;
+use racer_sim::{run_episodes, EpisodePlan, Observer, ObserverError};
+use racer_sim::{EnvShared, RacerEnv};
+use racer_sim::{ObsBatch, ObsDtype};
 use std::path::PathBuf;
 
 /// By default a GIF has at most this many frames: longer episodes are drawn every 2nd step

@@ -10,7 +10,7 @@
 use anyhow::{anyhow, bail, Context};
 use racer_rl::checkpoint::CheckpointMeta;
 use racer_rl::policy::ConvSpec;
-use racer_sim::vector::{ActionSpec, ObsDtype};
+use racer_sim::{ActionSpec, ObsDtype};
 use std::path::Path;
 
 /// A convolution's weights in PyTorch layout: `w` is `[out, in, k]` (1-D) or
