@@ -155,15 +155,6 @@ pub fn to_csv(rows: &[TraceRow<'_>]) -> Vec<u8> {
     out
 }
 
-impl crate::vec_env::EnvTap for SimTrace {
-    fn episode_started(&mut self, env: &crate::env::RacerEnv, _obs: crate::vec_env::EnvObs<'_>) {
-        self.start(env.trace_row(-1, false, 0.0));
-    }
-    fn stepped(&mut self, env: &crate::env::RacerEnv, action: i64, done: bool, _obs: crate::vec_env::EnvObs<'_>) {
-        self.step(env.trace_row(action, done, 0.0));
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -414,3 +414,13 @@ impl VectorEnv for VecEnv {
         true
     }
 }
+
+/// A sim trace records the env it taps: its `prepare` row at each reset, then a row a step.
+impl EnvTap for crate::trace::SimTrace {
+    fn episode_started(&mut self, env: &RacerEnv, _obs: EnvObs<'_>) {
+        self.start(env.trace_row(-1, false, 0.0));
+    }
+    fn stepped(&mut self, env: &RacerEnv, action: i64, done: bool, _obs: EnvObs<'_>) {
+        self.step(env.trace_row(action, done, 0.0));
+    }
+}

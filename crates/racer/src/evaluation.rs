@@ -21,6 +21,7 @@
 //! same observer that reads its result ([`EpisodeResults`]), episode k being trial k.
 
 use crate::experiment::{Experiment, Origin};
+use crate::files::write_atomic;
 use crate::results::{EpisodeResult, Estimate, EvalCell, EvalResults};
 use crate::simtrace::EvaluationTraces;
 use crate::stats::{bootstrap_mean, consecutive_completions, RESAMPLES};
@@ -458,11 +459,6 @@ pub fn write_results(dir: &Path, r: &EvalResults) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(r)?;
     write_atomic(&json, text.as_bytes())?;
     write_atomic(&dir.join("results.md"), markdown(r).as_bytes())
-}
-
-/// Writes a file under a temporary name and renames it into place.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    racer_rl::files::write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
 /// A progress bar over evaluation episodes.

@@ -10,6 +10,7 @@ mod drfc;
 mod evaluation;
 mod experiment;
 mod export;
+mod files;
 mod live;
 mod pictures;
 mod progress;

@@ -29,7 +29,7 @@
 //! `MODEL/evaluation-<YYYYMMDDHHMMSS>/evaluation-simtrace/0-iteration.csv`, one folder per
 //! evaluated cell, the trials numbered 0..n−1 on one running clock.
 
-use crate::evaluation::write_atomic;
+use crate::files::write_atomic;
 use anyhow::Context;
 use racer_sim::trace::{to_csv, SimTrace, TraceRow, SIM_TRACE_HEADER};
 use std::io::Write;

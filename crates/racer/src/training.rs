@@ -25,8 +25,8 @@
 //! failure inside the training loop writes `checkpoints/LAST_GOOD` (the newest checkpoint,
 //! every one of which has finite weights) and names it in the error.
 
-use crate::evaluation::write_atomic;
 use crate::experiment::{Experiment, FinalCheckpoint};
+use crate::files::write_atomic;
 use crate::live::LiveTap;
 use crate::progress::Progress;
 use crate::run_lock::RunLock;

@@ -115,7 +115,7 @@ fn run_manifest(args: &PipelineArgs, m: &Manifest, out: &Path) -> anyhow::Result
     if args.quick {
         text.push_str("\n# Run with --quick (see `racer pipeline --help`).\n");
     }
-    crate::evaluation::write_atomic(&out.join("manifest.toml"), text.as_bytes())?;
+    crate::files::write_atomic(&out.join("manifest.toml"), text.as_bytes())?;
     let mut finals: Vec<(String, PathBuf)> = Vec::new();
     for i in m.order()? {
         let e = &m.experiments[i];
@@ -138,15 +138,15 @@ fn run_manifest(args: &PipelineArgs, m: &Manifest, out: &Path) -> anyhow::Result
         write_results(&dir, &results)?;
         println!("wrote {}/results.json and results.md", dir.display());
         let races = league_races(m, &finals, &dir.join("league"))?;
-        crate::evaluation::write_atomic(
+        crate::files::write_atomic(
             &dir.join("league.json"),
             serde_json::to_string_pretty(&races)?.as_bytes(),
         )?;
-        crate::evaluation::write_atomic(&dir.join("league.md"), league_table(&races).as_bytes())?;
+        crate::files::write_atomic(&dir.join("league.md"), league_table(&races).as_bytes())?;
         println!("wrote {}/league.json and league.md", dir.display());
         if m.race_checkpoints {
             let races = checkpoint_races(m, &dir.join("checkpoint_races"))?;
-            crate::evaluation::write_atomic(
+            crate::files::write_atomic(
                 &dir.join("checkpoint_races.json"),
                 serde_json::to_string_pretty(&races)?.as_bytes(),
             )?;

@@ -6,7 +6,8 @@
 //! the penalty seconds; the sim trace and an optional GIF show the race.
 
 use super::video::{shot, write_gif, GifOptions, Shot};
-use crate::evaluation::{write_atomic, Agent};
+use crate::evaluation::Agent;
+use crate::files::write_atomic;
 use anyhow::{bail, Context};
 use racer_rl::eval::PolicyDriver;
 use racer_sim::config::EnvConfig;
