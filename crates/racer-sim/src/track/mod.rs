@@ -21,6 +21,7 @@ use std::sync::Arc;
 
 mod files;
 mod line;
+pub mod racing_line;
 mod road;
 #[cfg(test)]
 mod tests;
@@ -28,6 +29,7 @@ mod tests;
 use files::*;
 use line::*;
 pub use line::{LineProjection, TrackLine};
+pub use racing_line::{RacingLine, RacingLineError, RacingLineOptions, RacingLinePoint};
 use road::*;
 
 /// Why a track could not be loaded. Every variant names the file (or built-in name).

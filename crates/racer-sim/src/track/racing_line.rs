@@ -1,0 +1,790 @@
+//! A racing line for a track: Rémi Coulom's K1999 minimum-curvature smoothing, then the
+//! fastest speed profile along it under grip and acceleration limits.
+//!
+//! **The line.** The road is cut into cross-sections every [`RacingLineOptions::spacing`]
+//! metres of centreline, each the segment between the inner and outer border points of the
+//! track file's rows (interpolated between rows, so both ends lie on the border polylines).
+//! A point of the line is one position on each section. K1999 (Coulom, "Reinforcement
+//! learning using neural networks, with applications to motor control", 2002, appendix; the
+//! TORCS robot `K1999.cpp`) moves every point along its section so that the curvature there
+//! is the distance-weighted mean of its neighbours' curvatures, i.e. curvature varies
+//! linearly along the line; points that would leave the road stop at the margin. It works
+//! on every 2^k-th point first (k from coarse to 0, 100·√step sweeps per level), filling in
+//! the points between with linearly interpolated curvature, so the large-scale shape settles
+//! before the fine one. The result is a smooth line of low total curvature that uses the
+//! whole road: outside–apex–outside through a corner.
+//!
+//! **The margin.** Every point stays at least [`RacingLineOptions::margin`] from both border
+//! polylines, measured as the true distance to the border (the sections are not always at
+//! right angles to it): half the car's footprint width plus [`SAFETY_MARGIN`], so that the
+//! car's body, centred on the line, stays on the road. A road narrower than twice the margin
+//! anywhere is a [`RacingLineError::TooNarrow`].
+//!
+//! **The speed.** `v = min(v_max, √(a_lat / |κ|))` at each point, then a forward pass that
+//! limits speed gains to `√(v² + 2·a_accel·ds)` and a backward one that limits losses to
+//! braking at `a_brake`, both starting from the slowest point and going once round the loop
+//! (the slowest point's speed can only be the curvature limit, so one lap settles it). The
+//! lap time is `Σ 2·ds / (v_i + v_{i+1})` (constant acceleration on each piece).
+//!
+//! Everything is deterministic: fixed sweep orders, no randomness, no threads.
+
+use super::Track;
+use crate::car::dynamic::GRAVITY;
+use crate::car::CarParams;
+use crate::geometry::Vec2;
+
+/// Added to the car's half width to make the default margin, metres: room for the car's
+/// yaw relative to the line and for steering that does not follow the line exactly.
+pub const SAFETY_MARGIN: f64 = 0.05;
+
+/// Fewest cross-sections a line has, however short the track or coarse the spacing: K1999
+/// needs a handful of points per level and the speed profile needs some resolution.
+pub const MIN_SECTIONS: usize = 32;
+
+/// Most cross-sections: 20 000 at the default 5 cm is a 1 km track, far beyond any
+/// DeepRacer track; it bounds the cost of a tiny `spacing` on user input.
+pub const MAX_SECTIONS: usize = 20_000;
+
+/// Why a racing line could not be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RacingLineError {
+    /// The road is narrower than twice the margin somewhere: no line can keep the margin.
+    #[error(
+        "track {track:?}: the road is {width:.3} m wide {distance:.2} m along the centreline, too narrow for a \
+         racing line {margin:.3} m from both borders (the margin is half the car's width plus a safety \
+         margin); a margin below {max_margin:.3} m would fit"
+    )]
+    TooNarrow {
+        track: String,
+        /// The section's width (inner to outer border point), metres.
+        width: f64,
+        /// Centreline distance of the section, metres.
+        distance: f64,
+        margin: f64,
+        /// The largest margin every section of the track allows (half its narrowest width).
+        max_margin: f64,
+    },
+    /// An option out of its range.
+    #[error("racing line option `{name}` = {value}: {expected}")]
+    InvalidOption {
+        name: &'static str,
+        value: f64,
+        expected: &'static str,
+    },
+}
+
+/// How the line and its speed profile are computed. [`Default`] is [`Self::for_car`] of the
+/// default car.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RacingLineOptions {
+    /// Least distance from the line to either border, metres.
+    pub margin: f64,
+    /// Centreline distance between cross-sections, metres (the line's point spacing is
+    /// about this on average).
+    pub spacing: f64,
+    /// Highest speed, m/s.
+    pub max_speed: f64,
+    /// Highest lateral (centripetal) acceleration, m/s².
+    pub max_lateral_accel: f64,
+    /// Highest forward acceleration, m/s².
+    pub max_accel: f64,
+    /// Highest braking deceleration, m/s² (positive).
+    pub max_brake: f64,
+}
+
+impl RacingLineOptions {
+    /// Limits taken from a car: margin = half its footprint width + [`SAFETY_MARGIN`];
+    /// top speed = its speed command limit (DeepRacer's 4 m/s); lateral, forward and braking
+    /// accelerations = μ·g of its dynamic model's tyres (0.5 · 9.81 = 4.9 m/s² with the
+    /// URDF's μ = 0.5), the grip beyond which the dynamic car slides. The kinematic model has
+    /// no grip limit and its speed lag allows more, so the dynamic car is the binding one.
+    pub fn for_car(car: &CarParams) -> Self {
+        let grip = car.dynamics.friction * GRAVITY;
+        RacingLineOptions {
+            margin: 0.5 * car.footprint_width + SAFETY_MARGIN,
+            spacing: 0.05,
+            max_speed: car.max_speed,
+            max_lateral_accel: grip,
+            max_accel: grip,
+            max_brake: grip,
+        }
+    }
+
+    /// Checks every option is a finite number in its range.
+    pub fn validate(&self) -> Result<(), RacingLineError> {
+        let check = |name, value: f64, ok: bool, expected| {
+            if value.is_finite() && ok {
+                Ok(())
+            } else {
+                Err(RacingLineError::InvalidOption { name, value, expected })
+            }
+        };
+        check("margin", self.margin, self.margin >= 0.0, "must be a distance ≥ 0 m")?;
+        check(
+            "spacing",
+            self.spacing,
+            (0.005..=1.0).contains(&self.spacing),
+            "must be between 0.005 and 1 m",
+        )?;
+        check(
+            "max_speed",
+            self.max_speed,
+            self.max_speed > 0.0,
+            "must be a speed > 0 m/s",
+        )?;
+        for (name, v) in [
+            ("max_lateral_accel", self.max_lateral_accel),
+            ("max_accel", self.max_accel),
+            ("max_brake", self.max_brake),
+        ] {
+            check(name, v, v > 0.0, "must be an acceleration > 0 m/s²")?;
+        }
+        Ok(())
+    }
+}
+
+impl Default for RacingLineOptions {
+    fn default() -> Self {
+        Self::for_car(&CarParams::default())
+    }
+}
+
+/// One point of a racing line.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RacingLinePoint {
+    pub x: f64,
+    pub y: f64,
+    /// Distance along the line from its first point, metres.
+    pub distance: f64,
+    /// Signed distance from the centreline, metres, + to the left of the driving direction.
+    pub offset: f64,
+    /// Signed curvature, 1/m, + turning left.
+    pub curvature: f64,
+    /// Speed of the profile, m/s.
+    pub speed: f64,
+}
+
+impl RacingLinePoint {
+    pub fn pos(&self) -> Vec2 {
+        Vec2::new(self.x, self.y)
+    }
+}
+
+/// A closed line round a track with its speed profile. The first point is on the start
+/// line (the section at centreline distance 0); the line runs in the track's driving
+/// direction and closes from the last point back to the first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RacingLine {
+    /// The track's name.
+    pub track: String,
+    /// Whether the track was the reversed direction.
+    pub reversed: bool,
+    pub points: Vec<RacingLinePoint>,
+    /// Length of the closed line, metres.
+    pub length: f64,
+    /// Time of one lap at the speed profile, seconds.
+    pub lap_time: f64,
+    pub options: RacingLineOptions,
+}
+
+/// The CSV header of [`RacingLine::write_csv`]: snake_case, as DeepRacer tooling names columns.
+pub const RACING_LINE_CSV_HEADER: &str = "x,y,distance,offset,curvature,speed";
+
+/// One cross-section of the road: the segment from the inner to the outer border point and
+/// the part of it at least the margin from both borders.
+#[derive(Debug, Clone, Copy)]
+struct Section {
+    inner: Vec2,
+    outer: Vec2,
+    /// Feasible lane range: the point `inner + t·(outer − inner)` keeps the margin for
+    /// `lo ≤ t ≤ hi`.
+    lo: f64,
+    hi: f64,
+}
+
+impl Section {
+    fn at(&self, t: f64) -> Vec2 {
+        self.inner.lerp(self.outer, t)
+    }
+}
+
+impl RacingLine {
+    /// The K1999 line of `track` (in its driving direction) with its speed profile.
+    pub fn compute(track: &Track, opts: &RacingLineOptions) -> Result<RacingLine, RacingLineError> {
+        opts.validate()?;
+        let (sections, centre_t) = sections(track, opts)?;
+        let mut lane = centre_t;
+        k1999(&sections, &mut lane);
+        let pts: Vec<Vec2> = sections.iter().zip(&lane).map(|(s, &t)| s.at(t)).collect();
+        Ok(Self::from_points(track, pts, opts))
+    }
+
+    /// The centreline, sampled as [`Self::compute`] samples the road, with the same speed
+    /// profile: what the racing line is measured against.
+    pub fn centreline(track: &Track, opts: &RacingLineOptions) -> Result<RacingLine, RacingLineError> {
+        opts.validate()?;
+        let n = section_count(track, opts);
+        let c = track.center();
+        let pts = (0..n).map(|j| c.point_at(j as f64 * c.length() / n as f64)).collect();
+        Ok(Self::from_points(track, pts, opts))
+    }
+
+    fn from_points(track: &Track, pts: Vec<Vec2>, opts: &RacingLineOptions) -> RacingLine {
+        let n = pts.len();
+        let curvature: Vec<f64> = (0..n)
+            .map(|i| menger(pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]))
+            .collect();
+        // ds[i]: from point i to point i + 1 (the last closes the loop).
+        let ds: Vec<f64> = (0..n).map(|i| pts[i].dist(pts[(i + 1) % n])).collect();
+        let (speed, lap_time) = speed_profile(&curvature, &ds, opts);
+        let centre = track.center();
+        let mut distance = 0.0;
+        let points = (0..n)
+            .map(|i| {
+                let p = pts[i];
+                let proj = centre.project(p);
+                let side = centre.direction_at(proj.s).cross(p - proj.point);
+                let point = RacingLinePoint {
+                    x: p.x,
+                    y: p.y,
+                    distance,
+                    offset: proj.dist.copysign(side),
+                    curvature: curvature[i],
+                    speed: speed[i],
+                };
+                distance += ds[i];
+                point
+            })
+            .collect();
+        RacingLine {
+            track: track.name().to_string(),
+            reversed: track.is_reversed(),
+            points,
+            length: ds.iter().sum(),
+            lap_time,
+            options: opts.clone(),
+        }
+    }
+
+    /// The points' positions.
+    pub fn positions(&self) -> Vec<Vec2> {
+        self.points.iter().map(RacingLinePoint::pos).collect()
+    }
+
+    /// ∫|κ| ds round the loop, radians: how much the line turns in all.
+    pub fn total_curvature(&self) -> f64 {
+        let n = self.points.len();
+        (0..n)
+            .map(|i| {
+                // Half of each neighbouring piece belongs to point i.
+                let prev = self.points[(i + n - 1) % n].pos();
+                let next = self.points[(i + 1) % n].pos();
+                let p = self.points[i].pos();
+                self.points[i].curvature.abs() * 0.5 * (p.dist(prev) + p.dist(next))
+            })
+            .sum()
+    }
+
+    /// Writes the line as CSV: [`RACING_LINE_CSV_HEADER`], then one row per point.
+    pub fn write_csv(&self, w: &mut impl std::io::Write) -> std::io::Result<()> {
+        writeln!(w, "{RACING_LINE_CSV_HEADER}")?;
+        for p in &self.points {
+            writeln!(
+                w,
+                "{:.4},{:.4},{:.4},{:.4},{:.5},{:.4}",
+                p.x, p.y, p.distance, p.offset, p.curvature, p.speed
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// How many cross-sections `track` gets: one every `spacing` metres, within the bounds.
+fn section_count(track: &Track, opts: &RacingLineOptions) -> usize {
+    let n = (track.length() / opts.spacing).round();
+    (n as usize).clamp(MIN_SECTIONS, MAX_SECTIONS)
+}
+
+/// The road's cross-sections, evenly spaced along the centreline from its start, with each
+/// one's feasible lane range, and the lane of the centreline on each (where K1999 starts).
+fn sections(track: &Track, opts: &RacingLineOptions) -> Result<(Vec<Section>, Vec<f64>), RacingLineError> {
+    let n = section_count(track, opts);
+    let (c, inner, outer) = (track.center(), track.inner_border(), track.outer_border());
+    let (cp, ip, op, cum) = (c.points(), inner.points(), outer.points(), c.cumulative());
+    let mut out = Vec::with_capacity(n);
+    let mut centre_t = Vec::with_capacity(n);
+    let mut narrowest = f64::INFINITY;
+    let mut too_narrow = None;
+    for j in 0..n {
+        let s = j as f64 * c.length() / n as f64;
+        // The rows' centre, inner and outer points correspond, so the same fraction of the
+        // same row interval gives a section whose ends lie on both border polylines.
+        let k = cum.partition_point(|&v| v <= s).saturating_sub(1).min(cp.len() - 2);
+        let seg = cum[k + 1] - cum[k];
+        let f = if seg > 0.0 { (s - cum[k]) / seg } else { 0.0 };
+        let (a, b) = (ip[k].lerp(ip[k + 1], f), op[k].lerp(op[k + 1], f));
+        let centre = cp[k].lerp(cp[k + 1], f);
+        let w = b - a;
+        let t_centre = if w.norm_sq() > 0.0 {
+            ((centre - a).dot(w) / w.norm_sq()).clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
+        let clearance = |t: f64| {
+            let p = a.lerp(b, t);
+            inner.project(p).dist.min(outer.project(p).dist)
+        };
+        // The margin is a true distance to the borders, found on a grid of the section and
+        // refined by bisection at both ends of the feasible run around the best point.
+        const GRID: usize = 64;
+        let vals: Vec<f64> = (0..=GRID).map(|g| clearance(g as f64 / GRID as f64)).collect();
+        let best = (0..=GRID).fold(0, |b, g| if vals[g] > vals[b] { g } else { b });
+        narrowest = narrowest.min(vals[best]);
+        if vals[best] < opts.margin {
+            too_narrow.get_or_insert((w.norm(), s));
+            out.push(Section {
+                inner: a,
+                outer: b,
+                lo: 0.5,
+                hi: 0.5,
+            });
+            centre_t.push(0.5);
+            continue;
+        }
+        let mut lo_g = best;
+        while lo_g > 0 && vals[lo_g - 1] >= opts.margin {
+            lo_g -= 1;
+        }
+        let mut hi_g = best;
+        while hi_g < GRID && vals[hi_g + 1] >= opts.margin {
+            hi_g += 1;
+        }
+        let refine = |mut ok: f64, mut bad: f64| {
+            for _ in 0..30 {
+                let mid = 0.5 * (ok + bad);
+                if clearance(mid) >= opts.margin {
+                    ok = mid;
+                } else {
+                    bad = mid;
+                }
+            }
+            ok
+        };
+        let g = |i: usize| i as f64 / GRID as f64;
+        let lo = if lo_g > 0 { refine(g(lo_g), g(lo_g - 1)) } else { 0.0 };
+        let hi = if hi_g < GRID { refine(g(hi_g), g(hi_g + 1)) } else { 1.0 };
+        out.push(Section {
+            inner: a,
+            outer: b,
+            lo,
+            hi,
+        });
+        centre_t.push(t_centre.clamp(lo, hi));
+    }
+    if let Some((width, distance)) = too_narrow {
+        return Err(RacingLineError::TooNarrow {
+            track: track.name().to_string(),
+            width,
+            distance,
+            margin: opts.margin,
+            max_margin: narrowest.max(0.0),
+        });
+    }
+    Ok((out, centre_t))
+}
+
+/// Signed Menger curvature of the turn a → b → c, 1/m: 4·area / (product of the sides),
+/// positive when it turns left. Zero for coincident points.
+pub fn menger(a: Vec2, b: Vec2, c: Vec2) -> f64 {
+    let d = (b - a).norm() * (c - b).norm() * (c - a).norm();
+    if d <= 0.0 {
+        return 0.0;
+    }
+    2.0 * (b - a).cross(c - a) / d
+}
+
+/// K1999: sweeps of curvature smoothing over every `step`-th section, step halving from
+/// coarse to 1, each level followed by filling in the sections between (Coulom's `Smooth`
+/// and `Interpolate`). `lane[i]` is section i's lane, kept in `[lo, hi]`.
+fn k1999(sections: &[Section], lane: &mut [f64]) {
+    let n = sections.len();
+    let mut pts: Vec<Vec2> = sections.iter().zip(lane.iter()).map(|(s, &t)| s.at(t)).collect();
+    // At least 8 coarse points at the first level; Coulom starts at 64 with 3 m sections.
+    let mut step = 64usize;
+    while step > 1 && n / step < 8 {
+        step /= 2;
+    }
+    loop {
+        // Coarse points: 0, step, … up to the last one at least `step` before n.
+        let coarse: Vec<usize> = (0..=(n - step) / step).map(|k| k * step).collect();
+        let m = coarse.len();
+        let sweeps = (100.0 * (step as f64).sqrt()) as usize;
+        for _ in 0..sweeps {
+            for k in 0..m {
+                let at = |d: isize| coarse[(k as isize + d).rem_euclid(m as isize) as usize];
+                let (pp, p, i, nx, nn) = (at(-2), at(-1), coarse[k], at(1), at(2));
+                let ri0 = menger(pts[pp], pts[p], pts[i]);
+                let ri1 = menger(pts[i], pts[nx], pts[nn]);
+                let l_prev = pts[i].dist(pts[p]);
+                let l_next = pts[i].dist(pts[nx]);
+                let target = if l_prev + l_next > 0.0 {
+                    (l_next * ri0 + l_prev * ri1) / (l_next + l_prev)
+                } else {
+                    0.0
+                };
+                adjust(sections, lane, &mut pts, p, i, nx, target);
+            }
+        }
+        if step > 1 {
+            // Fill in between consecutive coarse points (the last pair wraps to 0) with
+            // curvature interpolated linearly between the two ends' curvatures.
+            for k in 0..m {
+                let (a, b) = (coarse[k], coarse[(k + 1) % m]);
+                let prev = coarse[(k + m - 1) % m];
+                let next = coarse[(k + 2) % m];
+                let ra = menger(pts[prev], pts[a], pts[b]);
+                let rb = menger(pts[a], pts[b], pts[next]);
+                let span = if b > a { b - a } else { b + n - a };
+                for d in 1..span {
+                    let x = d as f64 / span as f64;
+                    adjust(sections, lane, &mut pts, a, (a + d) % n, b, x * rb + (1.0 - x) * ra);
+                }
+            }
+        }
+        if step == 1 {
+            break;
+        }
+        step /= 2;
+    }
+}
+
+/// Coulom's `AdjustRadius`: puts section i's point on the chord from `prev` to `next`, then
+/// moves it along the section by one Newton step (curvature is nearly linear in the lane
+/// near the chord, where it is zero) to where the curvature prev → i → next is `target`,
+/// and clamps it to the feasible lane range.
+fn adjust(sections: &[Section], lane: &mut [f64], pts: &mut [Vec2], prev: usize, i: usize, next: usize, target: f64) {
+    let s = &sections[i];
+    let (p, q) = (pts[prev], pts[next]);
+    let d = q - p;
+    let w = s.outer - s.inner;
+    let denom = d.cross(w);
+    let mut t = lane[i];
+    if denom.abs() > 1e-12 {
+        // Where the section crosses the chord; beyond the road only a little, as in K1999.
+        t = (-d.cross(s.inner - p) / denom).clamp(-0.2, 1.2);
+        const D_LANE: f64 = 1e-4;
+        let dk = menger(p, s.at(t + D_LANE), q) - menger(p, s.at(t), q);
+        if dk.abs() > 1e-9 {
+            t += D_LANE / dk * (target - menger(p, s.at(t), q));
+        }
+    }
+    let t = t.clamp(s.lo, s.hi);
+    lane[i] = t;
+    pts[i] = s.at(t);
+}
+
+/// The fastest speeds at points with curvature `curvature` and spacing `ds` (`ds[i]` from
+/// point i to i + 1, the last back to 0) under `opts`' limits, and the lap time.
+pub fn speed_profile(curvature: &[f64], ds: &[f64], opts: &RacingLineOptions) -> (Vec<f64>, f64) {
+    let n = curvature.len();
+    let mut v: Vec<f64> = curvature
+        .iter()
+        .map(|k| {
+            let k = k.abs();
+            if k > 0.0 {
+                (opts.max_lateral_accel / k).sqrt().min(opts.max_speed)
+            } else {
+                opts.max_speed
+            }
+        })
+        .collect();
+    if n == 0 {
+        return (v, 0.0);
+    }
+    // The slowest point cannot be made slower by either pass, so a lap from it settles all.
+    let start = (0..n).fold(0, |b, i| if v[i] < v[b] { i } else { b });
+    for k in 0..n {
+        let i = (start + k) % n;
+        let j = (i + 1) % n;
+        v[j] = v[j].min((v[i] * v[i] + 2.0 * opts.max_accel * ds[i]).sqrt());
+    }
+    let start = (0..n).fold(0, |b, i| if v[i] < v[b] { i } else { b });
+    for k in 0..n {
+        let j = (start + n - k) % n;
+        let i = (j + n - 1) % n;
+        v[i] = v[i].min((v[j] * v[j] + 2.0 * opts.max_brake * ds[i]).sqrt());
+    }
+    let lap = (0..n).map(|i| 2.0 * ds[i] / (v[i] + v[(i + 1) % n])).sum();
+    (v, lap)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::track::LoadOptions;
+
+    fn builtin(name: &str) -> Track {
+        Track::builtin(name, LoadOptions::default()).unwrap()
+    }
+
+    /// A CCW ring of `n` rows: centre radius `r`, road `width` wide.
+    fn ring(r: f64, width: f64, n: usize) -> Track {
+        let rows = (0..=n)
+            .map(|k| {
+                let a = std::f64::consts::TAU * (k % n) as f64 / n as f64;
+                let (s, c) = a.sin_cos();
+                let (ri, ro) = (r - 0.5 * width, r + 0.5 * width);
+                [r * c, r * s, ri * c, ri * s, ro * c, ro * s]
+            })
+            .collect();
+        Track::from_rows("ring", "ring", rows, LoadOptions::default()).unwrap()
+    }
+
+    /// Checks every point, and the middle of every piece between points, against the
+    /// track's own borders: on the road and at least `margin − slack` from both.
+    fn assert_inside(track: &Track, line: &RacingLine, slack: f64) {
+        let pts = line.positions();
+        let n = pts.len();
+        let m = line.options.margin;
+        for i in 0..n {
+            for (what, p, tol) in [
+                ("point", pts[i], 1e-9),
+                ("mid-piece", pts[i].lerp(pts[(i + 1) % n], 0.5), slack),
+            ] {
+                let d_in = track.inner_border().project_brute_force(p).dist;
+                let d_out = track.outer_border().project_brute_force(p).dist;
+                assert!(
+                    track.on_road_exact(p),
+                    "{}: {what} {i} {p:?} is off the road",
+                    track.name()
+                );
+                assert!(
+                    d_in >= m - tol && d_out >= m - tol,
+                    "{}: {what} {i} is {d_in:.4} m from the inner and {d_out:.4} m from the outer border (margin {m})",
+                    track.name()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn line_keeps_the_margin_on_the_project_tracks() {
+        for name in ["reInvent2019_wide", "reInvent2019_track", "Vegas_track"] {
+            let track = builtin(name);
+            let line = RacingLine::compute(&track, &RacingLineOptions::default()).unwrap();
+            assert_inside(&track, &line, 1e-3);
+            assert_inside(
+                &track.reversed(),
+                &RacingLine::compute(&track.reversed(), &line.options).unwrap(),
+                1e-3,
+            );
+        }
+    }
+
+    #[test]
+    fn line_turns_less_and_laps_faster_than_the_centreline() {
+        for name in ["reInvent2019_track", "Vegas_track", "reInvent2019_wide"] {
+            let track = builtin(name);
+            let opts = RacingLineOptions::default();
+            let line = RacingLine::compute(&track, &opts).unwrap();
+            let centre = RacingLine::centreline(&track, &opts).unwrap();
+            let max_k = |l: &RacingLine| l.points.iter().map(|p| p.curvature.abs()).fold(0.0, f64::max);
+            assert!(
+                line.total_curvature() < 0.9 * centre.total_curvature(),
+                "{name}: ∫|κ|ds {} vs the centreline's {}",
+                line.total_curvature(),
+                centre.total_curvature()
+            );
+            assert!(
+                max_k(&line) < max_k(&centre),
+                "{name}: max |κ| {} vs {}",
+                max_k(&line),
+                max_k(&centre)
+            );
+            assert!(
+                line.lap_time < 0.95 * centre.lap_time,
+                "{name}: lap {} s vs the centreline's {} s",
+                line.lap_time,
+                centre.lap_time
+            );
+            // It uses the road: somewhere within a centimetre of the margin on each side.
+            let half = 0.5 * 1.066 - opts.margin;
+            let most = |sign: f64| line.points.iter().map(|p| sign * p.offset).fold(f64::MIN, f64::max);
+            if name != "reInvent2019_wide" {
+                assert!(
+                    most(1.0) > half - 0.01 && most(-1.0) > half - 0.01,
+                    "{name}: {} {}",
+                    most(1.0),
+                    most(-1.0)
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn on_a_ring_the_line_hugs_the_inside_at_the_margin() {
+        // On a ring every concentric circle has constant curvature, so K1999's condition
+        // (curvature linear between neighbours) does not pick one. Its update does: one
+        // Newton step from the chord, where curvature 2h/(c² + h²) of a bulge h over a chord
+        // of half-length c grows faster than its tangent 2h/c², stops short of the circle
+        // through the neighbours, so each sweep moves the line inwards until the margin
+        // holds it. That is also the quickest circle: a lap at v = √(a·r) takes 2π√(r/a).
+        let (r, width) = (2.5, 1.0);
+        let track = ring(r, width, 180);
+        let opts = RacingLineOptions::default();
+        let line = RacingLine::compute(&track, &opts).unwrap();
+        let want = r - 0.5 * width + opts.margin;
+        for p in &line.points {
+            // The border is a 180-gon, so the margin is to its edges, within r(1 − cos 1°).
+            let rad = p.pos().norm();
+            assert!((rad - want).abs() < 2e-3, "radius {rad} vs {want}");
+            assert!(
+                (p.offset - (r - want)).abs() < 2e-3,
+                "offset {} (the inside is to the left)",
+                p.offset
+            );
+            assert!((p.curvature - 1.0 / want).abs() < 0.01, "curvature {}", p.curvature);
+        }
+        // Constant curvature: constant speed √(a r) under 4 m/s, and the lap is 2πr / v.
+        let v = (opts.max_lateral_accel * want).sqrt();
+        assert!(line.points.iter().all(|p| (p.speed - v).abs() < 0.02));
+        let lap = std::f64::consts::TAU * want / v;
+        assert!((line.lap_time - lap).abs() < 0.01 * lap, "{} vs {lap}", line.lap_time);
+    }
+
+    #[test]
+    fn speed_profile_obeys_the_limits() {
+        // A straight of 10 m between two sharp points: accelerate, cap, brake.
+        let mut k = vec![0.0; 200];
+        k[0] = 10.0;
+        k[100] = 10.0;
+        let ds = vec![0.1; 200];
+        let opts = RacingLineOptions::default();
+        let (v, lap) = speed_profile(&k, &ds, &opts);
+        let corner = (opts.max_lateral_accel / 10.0).sqrt();
+        assert!((v[0] - corner).abs() < 1e-12 && (v[100] - corner).abs() < 1e-12);
+        assert!(v.iter().all(|&s| s <= opts.max_speed + 1e-12));
+        assert_eq!(v[50], opts.max_speed);
+        for i in 0..200 {
+            let j = (i + 1) % 200;
+            assert!(v[j] * v[j] <= v[i] * v[i] + 2.0 * opts.max_accel * 0.1 + 1e-9);
+            assert!(v[i] * v[i] <= v[j] * v[j] + 2.0 * opts.max_brake * 0.1 + 1e-9);
+        }
+        assert!(lap > 20.0 / opts.max_speed && lap.is_finite());
+    }
+
+    #[test]
+    fn deterministic_and_the_reverse_is_the_same_line_backwards() {
+        let track = builtin("reInvent2019_track");
+        let opts = RacingLineOptions::default();
+        let a = RacingLine::compute(&track, &opts).unwrap();
+        assert_eq!(a, RacingLine::compute(&track, &opts).unwrap());
+        let rev = track.reversed();
+        let b = RacingLine::compute(&rev, &opts).unwrap();
+        assert!(b.reversed && !a.reversed);
+        let fwd = crate::track::TrackLine::new(a.positions());
+        let mut worst: f64 = 0.0;
+        for p in &b.points {
+            worst = worst.max(fwd.project_brute_force(p.pos()).dist);
+        }
+        assert!(
+            worst < 0.03,
+            "the reversed line is up to {worst} m from the forward one"
+        );
+        // Backwards, left is right: offsets and curvatures change sign.
+        let near = |p: &RacingLinePoint| {
+            a.points
+                .iter()
+                .min_by(|x, y| x.pos().dist(p.pos()).total_cmp(&y.pos().dist(p.pos())))
+                .unwrap()
+        };
+        for p in b.points.iter().step_by(20) {
+            let q = near(p);
+            assert!(
+                (p.offset + q.offset).abs() < 0.03,
+                "offset {} vs {}",
+                p.offset,
+                q.offset
+            );
+        }
+        assert!((a.length - b.length).abs() < 0.01 * a.length);
+        assert!(
+            (a.lap_time - b.lap_time).abs() < 0.02 * a.lap_time,
+            "{} vs {}",
+            a.lap_time,
+            b.lap_time
+        );
+    }
+
+    #[test]
+    fn a_road_too_narrow_for_the_margin_is_an_error_naming_the_track() {
+        let track = ring(2.0, 0.35, 90);
+        let opts = RacingLineOptions {
+            margin: 0.2,
+            ..Default::default()
+        };
+        let e = RacingLine::compute(&track, &opts).unwrap_err();
+        assert!(matches!(e, RacingLineError::TooNarrow { .. }), "{e:?}");
+        let msg = e.to_string();
+        assert!(msg.contains("\"ring\"") && msg.contains("0.350 m wide"), "{msg}");
+        // The margin it suggests does fit.
+        let RacingLineError::TooNarrow { max_margin, .. } = e else {
+            unreachable!()
+        };
+        let ok = RacingLineOptions {
+            margin: max_margin - 1e-3,
+            ..Default::default()
+        };
+        assert!(RacingLine::compute(&track, &ok).is_ok());
+    }
+
+    #[test]
+    fn bad_options_name_the_option() {
+        let track = ring(2.0, 1.0, 60);
+        for (opts, name) in [
+            (
+                RacingLineOptions {
+                    max_speed: 0.0,
+                    ..Default::default()
+                },
+                "max_speed",
+            ),
+            (
+                RacingLineOptions {
+                    spacing: f64::NAN,
+                    ..Default::default()
+                },
+                "spacing",
+            ),
+            (
+                RacingLineOptions {
+                    margin: -0.1,
+                    ..Default::default()
+                },
+                "margin",
+            ),
+            (
+                RacingLineOptions {
+                    max_brake: -1.0,
+                    ..Default::default()
+                },
+                "max_brake",
+            ),
+        ] {
+            let e = RacingLine::compute(&track, &opts).unwrap_err().to_string();
+            assert!(e.contains(&format!("`{name}`")), "{e}");
+        }
+    }
+
+    #[test]
+    fn csv_has_the_header_and_one_row_per_point() {
+        let track = ring(2.0, 1.0, 60);
+        let line = RacingLine::compute(&track, &RacingLineOptions::default()).unwrap();
+        let mut buf = Vec::new();
+        line.write_csv(&mut buf).unwrap();
+        let text = String::from_utf8(buf).unwrap();
+        let mut rows = text.lines();
+        assert_eq!(rows.next(), Some(RACING_LINE_CSV_HEADER));
+        assert_eq!(rows.count(), line.points.len());
+    }
+}
