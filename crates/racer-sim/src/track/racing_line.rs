@@ -11,8 +11,12 @@
 //! linearly along the line; points that would leave the road stop at the margin. It works
 //! on every 2^k-th point first (k from coarse to 0, 100·√step sweeps per level), filling in
 //! the points between with linearly interpolated curvature, so the large-scale shape settles
-//! before the fine one. The result is a smooth line of low total curvature that uses the
-//! whole road: outside–apex–outside through a corner.
+//! before the fine one. The result is a smooth line of lower curvature than the centreline
+//! that crosses the road between corners. The coarse levels (chords of up to 3 m on roads a
+//! metre wide) and K1999's single Newton step, which falls a little short of its target
+//! curvature, pull it towards the inside of long corners: on DeepRacer's tight tracks that
+//! is also the quicker choice, since the corner speed √(a·r) falls only with the square root
+//! of the radius while the inside is much shorter.
 //!
 //! **The margin.** Every point stays at least [`RacingLineOptions::margin`] from both border
 //! polylines, measured as the true distance to the border (the sections are not always at
@@ -219,14 +223,13 @@ impl RacingLine {
         Ok(Self::from_points(track, pts, opts))
     }
 
-    /// The centreline, sampled as [`Self::compute`] samples the road, with the same speed
-    /// profile: what the racing line is measured against.
+    /// The centreline through the track's waypoints, with the speed profile under the same
+    /// limits: what the racing line is measured against. Its curvature is that of the circle
+    /// through each waypoint and its neighbours, as DeepRacer reward functions compute it
+    /// (points sampled between waypoints would see the polyline's corners as kinks).
     pub fn centreline(track: &Track, opts: &RacingLineOptions) -> Result<RacingLine, RacingLineError> {
         opts.validate()?;
-        let n = section_count(track, opts);
-        let c = track.center();
-        let pts = (0..n).map(|j| c.point_at(j as f64 * c.length() / n as f64)).collect();
-        Ok(Self::from_points(track, pts, opts))
+        Ok(Self::from_points(track, track.center().ring().to_vec(), opts))
     }
 
     fn from_points(track: &Track, pts: Vec<Vec2>, opts: &RacingLineOptions) -> RacingLine {
@@ -460,8 +463,9 @@ fn k1999(sections: &[Section], lane: &mut [f64]) {
 
 /// Coulom's `AdjustRadius`: puts section i's point on the chord from `prev` to `next`, then
 /// moves it along the section by one Newton step (curvature is nearly linear in the lane
-/// near the chord, where it is zero) to where the curvature prev → i → next is `target`,
-/// and clamps it to the feasible lane range.
+/// near the chord, where it is zero) towards where the curvature prev → i → next is
+/// `target`, and clamps it to the feasible lane range. The step falls a little short (see
+/// the ring test), which draws the line towards the inside of long corners.
 fn adjust(sections: &[Section], lane: &mut [f64], pts: &mut [Vec2], prev: usize, i: usize, next: usize, target: f64) {
     let s = &sections[i];
     let (p, q) = (pts[prev], pts[next]);
@@ -472,6 +476,8 @@ fn adjust(sections: &[Section], lane: &mut [f64], pts: &mut [Vec2], prev: usize,
     if denom.abs() > 1e-12 {
         // Where the section crosses the chord; beyond the road only a little, as in K1999.
         t = (-d.cross(s.inner - p) / denom).clamp(-0.2, 1.2);
+        // One Newton step from the chord, as K1999 does: curvature is zero there and
+        // nearly linear in the lane near it.
         const D_LANE: f64 = 1e-4;
         let dk = menger(p, s.at(t + D_LANE), q) - menger(p, s.at(t), q);
         if dk.abs() > 1e-9 {
