@@ -73,6 +73,10 @@ enum Command {
     /// waypoints, direction; `--json` for machine-readable output, `--sheet OUT.png` draws
     /// them all as a grid of top-down thumbnails.
     Tracks(commands::tracks::TracksArgs),
+    /// The racing line of a track (K1999 minimum curvature, the car's margin from the
+    /// borders) with its speed profile and lap time: line.csv (x, y, distance, offset,
+    /// curvature, speed) for reward functions and line.png coloured by speed.
+    Line(commands::line::LineArgs),
     /// Serve a local web page of a run directory on 127.0.0.1: the reward graph, a live
     /// picture of a training env with its cameras and LiDAR, steps/s and ETA, Table 6 and the
     /// league table, and per-iteration analysis of the training sim-traces.
@@ -109,6 +113,7 @@ where
         Command::Report(a) => commands::report::run(a),
         Command::Video(a) => commands::video::run(a),
         Command::Tracks(a) => commands::tracks::run(a),
+        Command::Line(a) => commands::line::run(a),
         Command::View(a) => view::run(a),
     };
     match result {

@@ -6,7 +6,7 @@ use plotters::prelude::*;
 use racer_sim::camera::{CameraConfig, CameraKind};
 use racer_sim::geometry::{OrientedRect, Vec2};
 use racer_sim::scene::{ObjectKind, SceneObject};
-use racer_sim::track::Track;
+use racer_sim::track::{RacingLine, RacingLineOptions, Track};
 use std::path::Path;
 
 /// DejaVu Sans (see assets/DejaVuSans-LICENSE.txt), embedded so that text in PNGs needs
@@ -259,4 +259,29 @@ pub fn draw_coloured_path<DB: DrawingBackend>(
         draw_err(root.draw(&Circle::new(p, radius + 2, WHITE.stroke_width(2))))?;
     }
     Ok(())
+}
+
+/// The racing line's colour where it is drawn for reference (video, sim-trace figures):
+/// a light cyan that neither the road, the floor, the trail nor the speed colours use much,
+/// and that the video's palette keeps.
+pub const RACING_LINE_COLOUR: RGBColor = RGBColor(150, 230, 255);
+
+/// Draws `line` as a thin closed polyline in `colour` (a reference line under what moves).
+pub fn draw_racing_line<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    view: &TopDownView,
+    line: &RacingLine,
+    colour: RGBColor,
+) -> anyhow::Result<()> {
+    let mut pts = view.poly(&line.positions());
+    if let Some(&first) = pts.first() {
+        pts.push(first);
+    }
+    draw_err(root.draw(&PathElement::new(pts, colour.stroke_width(view.stroke(1.5)))))
+}
+
+/// The racing line of a track with the default options, for drawing: `None` where it has
+/// none (a road narrower than the car plus its margin), which leaves a picture without it.
+pub fn reference_racing_line(track: &Track) -> Option<RacingLine> {
+    RacingLine::compute(track, &RacingLineOptions::default()).ok()
 }

@@ -188,3 +188,36 @@ fn bad_return_values_and_slow_functions_stop_the_run() {
         assert!(t.contains(want) && t.contains("params: {"), "{name}: {t}");
     }
 }
+
+/// `examples/rewards/follow_racing_line.py` trains with the `line.csv` that `racer line`
+/// wrote (it reads the CSV at import, here named by RACING_LINE_CSV since the run loads its
+/// own copy of the file); without a CSV, loading it says how to make one.
+#[test]
+fn the_racing_line_example_trains_with_its_line() {
+    let d = tmp("racing-line");
+    std::fs::copy(examples().join("follow_racing_line.py"), d.join("follow_racing_line.py")).unwrap();
+    let exp = experiment(&d, 1, "follow_racing_line.py");
+    let missing = train(&exp, &d.join("no-line"));
+    assert!(!missing.status.success());
+    assert!(text(&missing).contains("racer line TRACK"), "{}", text(&missing));
+
+    let o = Command::new(env!("CARGO_BIN_EXE_racer"))
+        .args(["line", "reInvent2019_wide", "--out"])
+        .arg(d.join("line"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let run = Command::new(env!("CARGO_BIN_EXE_racer"))
+        .env("OMP_NUM_THREADS", "1")
+        .env("RACING_LINE_CSV", d.join("line/line.csv"))
+        .current_dir(std::env::temp_dir())
+        .arg("train")
+        .arg(&exp)
+        .arg("--out")
+        .arg(d.join("run"))
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", text(&run));
+    let progress = std::fs::read_to_string(d.join("run/progress.csv")).unwrap();
+    assert_eq!(progress.lines().count(), 2, "a header and one iteration: {progress}");
+}

@@ -5,6 +5,7 @@ pub mod drive;
 pub mod eval;
 pub mod export;
 pub mod import_drfc;
+pub mod line;
 pub mod pipeline;
 pub mod probe;
 pub mod race;

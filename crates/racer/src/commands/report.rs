@@ -13,7 +13,7 @@
 //! reward per waypoint, the actions taken, and the per-episode table in report.md.
 
 mod figures;
-mod traces;
+pub(crate) mod traces;
 use crate::tables as table;
 
 use crate::commands::race::CheckpointRace;

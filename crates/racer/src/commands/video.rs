@@ -1,10 +1,13 @@
 //! `racer video`: one deterministic evaluation episode of a checkpointed policy as an
 //! animated GIF. Each frame: a status line (step, progress, speed, status), the camera
 //! image(s) the agent saw (enlarged 2×), and the top-down track with the car, its trail,
-//! obstacles and bots.
+//! obstacles and bots, over the track's racing line (`racer line`, thin light cyan).
 
 use crate::evaluation::check_agent_fits;
-use crate::pictures::{camera_rgb, draw_scene, draw_track, register_font, TopDownView};
+use crate::pictures::{
+    camera_rgb, draw_racing_line, draw_scene, draw_track, reference_racing_line, register_font, TopDownView,
+    RACING_LINE_COLOUR,
+};
 use anyhow::{bail, Context};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -276,6 +279,11 @@ pub fn write_gif(
     {
         let root = BitMapBackend::with_buffer(&mut background, (view.width, view.height)).into_drawing_area();
         draw_track(&root, &view, track)?;
+        // The racing line (`racer line`) for reference, always: a thin light-cyan line
+        // under the trail and the car, absent where the road is too narrow for one.
+        if let Some(line) = reference_racing_line(track) {
+            draw_racing_line(&root, &view, &line, RACING_LINE_COLOUR)?;
+        }
     }
     register_font();
     let file = std::fs::File::create(out).with_context(|| format!("creating {}", out.display()))?;

@@ -5,7 +5,9 @@
 
 use super::figures::fmt_value;
 use crate::analysis::{ActionCount, Analysed, TracePoint, PREPARE, STEER_BIN_DEG, THROTTLE_BIN_MS};
-use crate::pictures::{draw_coloured_path, draw_track, register_font, TopDownView};
+use crate::pictures::{
+    draw_coloured_path, draw_racing_line, draw_track, reference_racing_line, register_font, TopDownView,
+};
 use anyhow::anyhow;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -162,8 +164,8 @@ fn context(a: &Analysed) -> String {
     )
 }
 
-/// The track top-down with every episode's path, each step coloured by `value`, and a colour
-/// bar.
+/// The track top-down with its racing line drawn faintly, every episode's path, each step
+/// coloured by `value`, and a colour bar.
 pub fn write_track_figure(path: &Path, a: &Analysed, value: PathValue) -> anyhow::Result<()> {
     register_font();
     let root = BitMapBackend::new(path, TRACK_SIZE).into_drawing_area();
@@ -193,6 +195,10 @@ pub fn write_track_figure(path: &Path, a: &Analysed, value: PathValue) -> anyhow
         (view.width, view.height),
     );
     draw_track(&sub, &view, &a.track)?;
+    // The racing line (`racer line`) faintly, for reference: where the paths could go.
+    if let Some(line) = reference_racing_line(&a.track) {
+        draw_racing_line(&sub, &view, &line, RGBColor(125, 150, 160))?;
+    }
     // A point far off the track (a hand-edited file) is drawn at the edge of a box around it,
     // so that no segment runs for billions of pixels.
     let (lo_b, hi_b) = a.track.bounds();
@@ -214,7 +220,8 @@ pub fn write_track_figure(path: &Path, a: &Analysed, value: PathValue) -> anyhow
     root.present().map_err(|e| anyhow!("writing {}: {e}", path.display()))
 }
 
-fn draw_colour_bar<DB: DrawingBackend>(
+/// A vertical colour bar of [`colormap`] from `lo` (bottom) to `hi` (top), with its label.
+pub(crate) fn draw_colour_bar<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     (lo, hi): (f64, f64),
     label: &str,
