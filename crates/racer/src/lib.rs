@@ -67,7 +67,8 @@ enum Command {
     /// from a run directory (`<stage>/progress.csv`, `eval/results.json`).
     Report(commands::report::ReportArgs),
     /// Film one deterministic evaluation episode of a checkpoint as an animated GIF: top-down
-    /// track with the car, its trail, obstacles and bots, and the camera images it saw.
+    /// track with the car, its trail, obstacles, bots and the racing line, and the camera
+    /// images it saw.
     Video(commands::video::VideoArgs),
     /// List the built-in tracks (all 127 of the DeepRacer simapp): length, road width,
     /// waypoints, direction; `--json` for machine-readable output, `--sheet OUT.png` draws

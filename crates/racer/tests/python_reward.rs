@@ -195,7 +195,11 @@ fn bad_return_values_and_slow_functions_stop_the_run() {
 #[test]
 fn the_racing_line_example_trains_with_its_line() {
     let d = tmp("racing-line");
-    std::fs::copy(examples().join("follow_racing_line.py"), d.join("follow_racing_line.py")).unwrap();
+    std::fs::copy(
+        examples().join("follow_racing_line.py"),
+        d.join("follow_racing_line.py"),
+    )
+    .unwrap();
     let exp = experiment(&d, 1, "follow_racing_line.py");
     let missing = train(&exp, &d.join("no-line"));
     assert!(!missing.status.success());

@@ -185,7 +185,7 @@ pub fn write_track_figure(path: &Path, a: &Analysed, value: PathValue) -> anyhow
             fmt_value(range.max)
         ));
     }
-    sub_title.push_str("; white rings: starts");
+    sub_title.push_str("; white rings: starts; grey line: racing line");
     title(&top, &format!("{}: {what}", heading(a)), &sub_title)?;
     let (map, bar) = body.split_horizontally(TRACK_SIZE.0 - BAR_W);
     let (mw, mh) = map.dim_in_pixel();
