@@ -68,12 +68,17 @@ enum Command {
     /// from a run directory (`<stage>/progress.csv`, `eval/results.json`).
     Report(commands::report::ReportArgs),
     /// Film one deterministic evaluation episode of a checkpoint as an animated GIF: top-down
-    /// track with the car, its trail, obstacles and bots, and the camera images it saw.
+    /// track with the car, its trail, obstacles, bots and the racing line, and the camera
+    /// images it saw.
     Video(commands::video::VideoArgs),
     /// List the built-in tracks (all 127 of the DeepRacer simapp): length, road width,
     /// waypoints, direction; `--json` for machine-readable output, `--sheet OUT.png` draws
     /// them all as a grid of top-down thumbnails.
     Tracks(commands::tracks::TracksArgs),
+    /// The racing line of a track (K1999 minimum curvature, the car's margin from the
+    /// borders) with its speed profile and lap time: line.csv (x, y, distance, offset,
+    /// curvature, speed) for reward functions and line.png coloured by speed.
+    Line(commands::line::LineArgs),
     /// Serve a local web page of a run directory on 127.0.0.1: the reward graph, a live
     /// picture of a training env with its cameras and LiDAR, steps/s and ETA, Table 6 and the
     /// league table, and per-iteration analysis of the training sim-traces.
@@ -110,6 +115,7 @@ where
         Command::Report(a) => commands::report::run(a),
         Command::Video(a) => commands::video::run(a),
         Command::Tracks(a) => commands::tracks::run(a),
+        Command::Line(a) => commands::line::run(a),
         Command::View(a) => view::run(a),
     };
     match result {
