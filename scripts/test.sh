@@ -27,6 +27,7 @@ wait_background() {
   fi
 }
 stage "cargo fmt" cargo fmt --all -- --check
+stage "import circles" python3 scripts/import-circles.py crates/racer-sim/src crates/racer-rl/src crates/racer/src
 stage "cargo clippy" cargo clippy --workspace --all-targets --release -- -D warnings
 stage "cargo test" cargo test --workspace --release
 # The Python package: a venv in .deps/venv with the racer wheels built from this tree, then
