@@ -36,7 +36,7 @@
 //! `[randomization]` tables (the last all off by default; see [`crate::randomization`]).
 //! `[car] model` is `"kinematic"` (default: no slip) or `"dynamic"` (tyre slip and a grip
 //! limit, with the keys `mass`, `yaw_inertia`, `cg_x`, `friction`, `cornering_stiffness`,
-//! `dynamic_substeps`; see `car/dynamic.rs`).
+//! `drive_slip_stiffness`, `dynamic_substeps`; see `car/dynamic.rs`).
 
 use crate::action::ActionSpace;
 use crate::camera::{CameraConfig, CameraKind};
@@ -131,7 +131,10 @@ pub struct CarConfig {
     /// (single-track model with tyre slip and a grip limit: the car can slide).
     pub model: CarModel,
     /// Speed response time constant, s (0 = instant, like the simapp v6 controllers).
-    pub speed_time_constant: f64,
+    /// Unset, it depends on the model (see [`CarModel::default_speed_time_constant`]):
+    /// 0.1 s for the kinematic car, 0 for the dynamic one, whose grip sets its acceleration.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed_time_constant: Option<f64>,
     /// Steering response time constant, s.
     pub steering_time_constant: f64,
     /// Integration sub-steps per control step (kinematic model).
@@ -145,10 +148,14 @@ pub struct CarConfig {
     pub yaw_inertia: f64,
     /// Dynamic model: CG x in base_link, m (URDF links: −0.00087).
     pub cg_x: f64,
-    /// Dynamic model: tyre friction coefficient μ (URDF: 0.5).
+    /// Dynamic model: tyre friction coefficient μ (default 0.8, calibrated to the simapp's
+    /// sim-traces; its URDF says 0.5).
     pub friction: f64,
     /// Dynamic model: cornering stiffness per unit load, 1/rad (default 5).
     pub cornering_stiffness: f64,
+    /// Dynamic model: longitudinal slip stiffness per unit load of the locked 4-wheel drive
+    /// (default 3.5, calibrated; 0 = no locked-drive yaw moment).
+    pub drive_slip_stiffness: f64,
     /// Dynamic model: integration sub-steps per control step (default 16).
     pub dynamic_substeps: u32,
 }
@@ -159,7 +166,7 @@ impl Default for CarConfig {
         let d = &p.dynamics;
         CarConfig {
             model: p.model,
-            speed_time_constant: p.speed_time_constant,
+            speed_time_constant: None,
             steering_time_constant: p.steering_time_constant,
             substeps: p.substeps,
             min_speed: p.min_speed,
@@ -170,6 +177,7 @@ impl Default for CarConfig {
             cg_x: d.cg_x,
             friction: d.friction,
             cornering_stiffness: d.cornering_stiffness,
+            drive_slip_stiffness: d.drive_slip_stiffness,
             dynamic_substeps: d.substeps,
         }
     }
@@ -572,7 +580,10 @@ impl EnvConfig {
 
     pub fn car_params(&self) -> CarParams {
         CarParams {
-            speed_time_constant: self.car.speed_time_constant,
+            speed_time_constant: self
+                .car
+                .speed_time_constant
+                .unwrap_or(self.car.model.default_speed_time_constant()),
             steering_time_constant: self.car.steering_time_constant,
             substeps: self.car.substeps,
             min_speed: self.car.min_speed,
@@ -585,6 +596,7 @@ impl EnvConfig {
                 cg_x: self.car.cg_x,
                 friction: self.car.friction,
                 cornering_stiffness: self.car.cornering_stiffness,
+                drive_slip_stiffness: self.car.drive_slip_stiffness,
                 substeps: self.car.dynamic_substeps,
             },
             ..CarParams::default()
@@ -738,6 +750,7 @@ speed_time_constant = 0.0
             ("[car]\nyaw_inertia = inf", "yaw_inertia"),
             ("[car]\ncg_x = 0.5", "cg_x"),
             ("[car]\ncornering_stiffness = nan", "cornering_stiffness"),
+            ("[car]\ndrive_slip_stiffness = -1.0", "drive_slip_stiffness"),
             ("[car]\ndynamic_substeps = 0", "dynamic_substeps"),
         ];
         for (text, field) in cases {

@@ -504,6 +504,7 @@ const CONFIG_KEYS: &[(&str, Kind)] = &[
     ("car.cg_x", Kind::Float),
     ("car.friction", Kind::Float),
     ("car.cornering_stiffness", Kind::Float),
+    ("car.drive_slip_stiffness", Kind::Float),
     ("car.dynamic_substeps", Kind::Count),
     ("lidar.layout", Kind::Layout),
     ("lidar.min_range", Kind::Float),

@@ -66,7 +66,9 @@ fn observations_are_frozen() {
     let (hash, episodes) = fingerprint(&rgb, 2, 150);
     println!("hash {hash:#018x}, {episodes} episodes");
     assert!(episodes > 0, "random driving must end some episodes");
-    assert_eq!(hash, 0x69f7_7d9c_aa80_9b5a);
+    // Re-recorded when the dynamic car was calibrated to the simapp (issue 28, item 1: μ,
+    // the locked-drive moment, no speed lag); the default kinematic car above is unchanged.
+    assert_eq!(hash, 0xff73_233c_add0_3e5c);
 }
 
 #[test]

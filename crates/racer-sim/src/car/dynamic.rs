@@ -19,7 +19,18 @@
 //!   zero slip, a smooth fall to full sliding (`F_y = μ N`) at `|z| = z_sl`, never above.
 //! - Drive: all four wheels get one speed command (facts §3.1), so the motor is a force
 //!   `D` shared by the axles in proportion to their load, sized so the forward speed follows
-//!   the same first-order lag as the kinematic car (`speed_time_constant`) when grip allows.
+//!   the first-order lag `speed_time_constant` when grip allows. The dynamic car's default
+//!   lag is 0 (see [`super::CarModel::default_speed_time_constant`]): the motor asks for the
+//!   command at once and the friction circle limits it, so the car ramps up at μ g, as the
+//!   simapp's does.
+//! - Locked drive: one wheel speed for all four wheels also means no differential. In a turn
+//!   at yaw rate `r` the two wheels of an axle with track `t` and load `N` slip by
+//!   `∓ r t / (2u)` against the common wheel speed, and a longitudinal slip stiffness `k`
+//!   (`drive_slip_stiffness`, per unit load) turns that into a yaw moment
+//!   `M = −k N t² r / (4u)`, summed over the axles and capped at every wheel's `μ N / 2` (the
+//!   cap ignores what the lateral force already uses of the circle). It resists turning at
+//!   any speed: with the default `k` the car turns on about twice the kinematic radius, as
+//!   the simapp's sim-traces show (`tests/car_calibration.rs`).
 //! - Combined grip (friction circle), lateral force first: each axle keeps its lateral force
 //!   (at most `μ N` by the tyre law) and the drive gets what is left,
 //!   `|F_x| ≤ √((μ N)² − F_y²)`. So each axle's force is at most `μ N`, the total at most
@@ -36,20 +47,22 @@
 //! 2. the `v r`, `−u r` terms exactly: the velocity vector turns by `−r h` in the car frame
 //!    (a rotation: it cannot add speed, whatever the step);
 //! 3. the tyre forces: linearly implicit Euler on (v, r), explicit on u. The Jacobian uses
-//!    each tyre's secant slope F/α rather than its tangent, so it is negative semi-definite
-//!    even where a tyre slides (the tangent is 0 there) and a step never overshoots zero
-//!    slip. Implicit Euler keeps the steady states of the equations exactly and is stable
-//!    however stiff the tyres are — and they are
-//!    stiffest at low speed, where the slip relaxes at a rate `c g / u` (≈ 980 /s at
+//!    each tyre's secant slope F/α rather than its tangent (and the locked drive's M/r), so
+//!    it is negative semi-definite even where a tyre slides (the tangent is 0 there) and a
+//!    step never overshoots zero slip. Implicit Euler keeps the steady states of the
+//!    equations exactly and is stable however stiff the tyres are — and they are stiffest
+//!    at low speed, where the slip relaxes at a rate `c g / u` (≈ 980 /s at
 //!    0.05 m/s). With the slip speed floor this makes low speeds safe without switching
 //!    models: at rest every force is 0, and below the floor the tyres act as stiff dampers
 //!    on sideways sliding, i.e. the car moves kinematically;
 //! 4. the pose: the exact arc of the rear axle for constant body velocity and yaw rate.
 //!
-//! With the default parameters the cornering stiffness per unit load is the same on both
-//! axles and the loads are static, so below the grip limit the car is neutral-steer: it
-//! follows the kinematic turning radius L/tan δ (plus the transient of the slip), and above
-//! it both axles slide and the radius grows as v²/(μ g).
+//! The cornering stiffness per unit load is the same on both axles and the loads are
+//! static, so with `drive_slip_stiffness = 0` the car is neutral-steer below the grip
+//! limit: it follows the kinematic turning radius L/tan δ (plus the transient of the slip),
+//! and above it both axles slide and the radius grows as v²/(μ g). The default locked drive
+//! adds the same understeer at every speed (the moment and the tyre forces both scale as
+//! 1/u): about twice the kinematic radius.
 
 use super::{lag_blend, CarParams, CarState};
 use crate::geometry::{wrap_angle, Pose, Vec2};
@@ -84,7 +97,7 @@ pub const URDF_LINKS: [(&str, f64, f64, f64, f64); 8] = [
 ];
 
 /// Mass, inertia and tyres of the dynamic model. `[car]` keys `mass`, `yaw_inertia`,
-/// `cg_x`, `friction`, `cornering_stiffness`, `dynamic_substeps`.
+/// `cg_x`, `friction`, `cornering_stiffness`, `drive_slip_stiffness`, `dynamic_substeps`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DynamicParams {
     /// Total mass (kg). Default 6.8622: the sum of [`URDF_LINKS`].
@@ -96,8 +109,11 @@ pub struct DynamicParams {
     /// mean x of [`URDF_LINKS`] (the CG is 0.0012 m behind the wheelbase's middle, so the
     /// front axle carries 49.3 % of the weight).
     pub cg_x: f64,
-    /// Tyre–floor friction coefficient μ. URDF `racecar.gazebo`: wheels mu1 = mu2 = 0.5
-    /// (facts §3). Grip limit: μ·N per axle, lateral acceleration ≤ μ g = 4.9 m/s².
+    /// Tyre–floor friction coefficient μ. Default 0.8, calibrated: the simapp's URDF says
+    /// mu1 = mu2 = 0.5 (`racecar.gazebo`, facts §3), but its car accelerates from rest at
+    /// about 7.7 m/s² (DeepRacer-on-AWS sim-traces, `tests/data/simapp_car_reference.csv`),
+    /// more than μ g = 4.9 m/s² allows; μ = 0.8 (7.8 m/s²) reproduces the 5 steps it takes
+    /// to reach 2.5 m/s. No trace reaches the lateral limit, so it is not measured.
     pub friction: f64,
     /// Cornering stiffness per unit normal load, C_α / N (1/rad): the lateral force per
     /// newton of load per radian of slip at small slip. Default 5.0: the F1TENTH gym's
@@ -107,6 +123,14 @@ pub struct DynamicParams {
     /// a larger value moves the dynamic car towards that stiff-tyre behaviour. With μ = 0.5
     /// the tyres slide fully at tan α = 3μ/c = 0.3 (16.7°).
     pub cornering_stiffness: f64,
+    /// Longitudinal slip stiffness per unit load (force per newton of load per unit of slip
+    /// ratio) of the locked drive. Default 3.5, calibrated. The simapp commands one wheel
+    /// speed to all four wheels (facts §3.1): there is no differential, so in a turn the
+    /// outer wheels are braked and the inner ones driven, a moment that resists the yaw.
+    /// Its sim-traces turn on about twice the kinematic radius L/tan δ at any speed from
+    /// 1 to 2 m/s (curvature 0.48–0.55 of kinematic): this reproduces that. 0 = an open
+    /// differential (the car before the calibration, neutral steer).
+    pub drive_slip_stiffness: f64,
     /// Integration sub-steps per control step. Default 16 (4.2 ms at 15 Hz): the implicit
     /// tyre step is stable with any count; 16 keeps the transients accurate.
     pub substeps: u32,
@@ -119,8 +143,9 @@ impl Default for DynamicParams {
             mass,
             yaw_inertia,
             cg_x,
-            friction: 0.5,
+            friction: 0.8,
             cornering_stiffness: 5.0,
+            drive_slip_stiffness: 3.5,
             substeps: 16,
         }
     }
@@ -154,6 +179,13 @@ impl DynamicParams {
                 "per radian per unit load",
             ),
         ];
+        // 0 is allowed here (no locked-drive moment), unlike the ranges above.
+        if !(self.drive_slip_stiffness.is_finite() && (0.0..=1000.0).contains(&self.drive_slip_stiffness)) {
+            return Err(format!(
+                "drive_slip_stiffness must be a number in [0, 1000] per unit slip per unit load, got {}",
+                self.drive_slip_stiffness
+            ));
+        }
         for (name, v, lo, hi, unit) in ranges {
             if !(v.is_finite() && (lo..=hi).contains(&v)) {
                 return Err(format!("{name} must be a number in [{lo}, {hi}] {unit}, got {v}"));
@@ -196,6 +228,11 @@ struct Chassis {
     mu: f64,
     /// Slip (tan α) at which the tyre slides fully: 3μ/c.
     full_slide: f64,
+    /// Locked-drive yaw damping times the forward speed (N·m·s): the moment is
+    /// `−scrub / max(|u|, SLIP_SPEED_FLOOR) · r`, at most `scrub_limit`.
+    scrub: f64,
+    /// The largest locked-drive moment (N·m): every wheel at its friction limit μ N / 2.
+    scrub_limit: f64,
 }
 
 /// The car-frame force and moment on the car at its CG.
@@ -222,7 +259,25 @@ impl Chassis {
             front_share: b / (a + b),
             mu: d.friction,
             full_slide: 3.0 * d.friction / d.cornering_stiffness,
+            // Each wheel of an axle with load N and track t (= 2 × half track) slips by
+            // ±r (t/2) / u against the common wheel speed: the pair's forces differ by
+            // k (N/2) r t / u and act t/2 from the centre line, a moment k N t² r / (4u).
+            scrub: d.drive_slip_stiffness
+                * (weight * b / (a + b) * (2.0 * p.front_half_track).powi(2)
+                    + weight * a / (a + b) * (2.0 * p.rear_half_track).powi(2))
+                / 4.0,
+            scrub_limit: d.friction
+                * (weight * b / (a + b) * p.front_half_track + weight * a / (a + b) * p.rear_half_track),
         }
+    }
+
+    /// The locked drive's yaw moment (N·m) at forward speed `u` and yaw rate `r`, and its
+    /// secant gain `−M / r` (≥ 0) for the implicit step.
+    fn scrub_moment(&self, u: f64, r: f64) -> (f64, f64) {
+        let gain = self.scrub / u.abs().max(SLIP_SPEED_FLOOR);
+        let m = (-gain * r).clamp(-self.scrub_limit, self.scrub_limit);
+        let secant = if r.abs() > 1e-12 { -m / r } else { gain };
+        (m, secant)
     }
 
     /// Fiala lateral force (N) of a tyre with load `load` whose contact point moves at
@@ -300,16 +355,17 @@ pub(super) fn advance(car: &mut CarState, params: &CarParams, steering_cmd: f64,
         // secant gains g (F = −g·across): J is negative semi-definite, det(I − hJ) ≥ 1, and
         // a sliding tyre cannot overshoot zero slip however large the step.
         let (w, g_f, g_r) = ch.wrench(u, v, r, sc, drive);
+        let (scrub, g_s) = ch.scrub_moment(u, r);
         let gf = g_f * sc.1 * sc.1;
         let (a, b) = (ch.a, ch.b);
         let lhs = [
             [1.0 + h * (gf + g_r) / m, h * (a * gf - b * g_r) / m],
             [
                 h * (a * gf - b * g_r) / inertia,
-                1.0 + h * (a * a * gf + b * b * g_r) / inertia,
+                1.0 + h * (a * a * gf + b * b * g_r + g_s) / inertia,
             ],
         ];
-        let rhs = [h * w.y / m, h * w.yaw / inertia];
+        let rhs = [h * w.y / m, h * (w.yaw + scrub) / inertia];
         let det = lhs[0][0] * lhs[1][1] - lhs[0][1] * lhs[1][0];
         let dv = (rhs[0] * lhs[1][1] - lhs[0][1] * rhs[1]) / det;
         let dr = (lhs[0][0] * rhs[1] - lhs[1][0] * rhs[0]) / det;
@@ -383,45 +439,63 @@ mod tests {
 
     #[test]
     fn steady_cornering_never_beats_the_grip_limit() {
-        let p = dynamic();
-        let limit = p.dynamics.friction * GRAVITY;
-        let kin_params = CarParams::default();
-        let mut settled_runs = 0;
-        for deg in [10.0f64, 20.0, 30.0] {
-            let delta = deg.to_radians();
-            let kinematic_radius = p.wheelbase() / delta.tan();
-            for i in 1..=20 {
-                let speed = 0.2 * i as f64;
-                let (radius, lateral, most, settled, c) = steady(&p, delta, speed, 30.0);
-                let what = format!(
-                    "{deg}° {speed:.1} m/s: radius {radius:.4} (kinematic {kinematic_radius:.4}), \
-                     a {lateral:.4}, max a {most:.4}, settled {settled}, {c:?}"
-                );
-                // The tyres never push the car harder than μ g, steady or not.
-                assert!(most.is_finite() && most <= limit * 1.01, "{what}");
-                if settled {
-                    settled_runs += 1;
-                    assert!(lateral <= limit * 1.001, "{what}");
-                }
-                if speed <= 0.6 {
-                    assert!(settled, "{what}");
-                    let tolerance = if speed <= 0.4 { 0.01 } else { 0.03 };
-                    assert!((radius / kinematic_radius - 1.0).abs() < tolerance, "{what}");
-                }
-                if deg == 30.0 && speed >= 2.0 {
-                    // Full lock, too fast: the front slides wide and the car cannot hold speed.
-                    assert!(settled, "{what}");
-                    assert!(radius > 1.2 * kinematic_radius && c.speed < speed - 0.3, "{what}");
-                    assert!(lateral > 0.75 * limit, "{what}");
-                    // The same measure catches a car that never slides.
-                    let (_, kin_lateral, _, _, _) = steady(&kin_params, delta, speed, 2.0);
-                    assert!(kin_lateral > 2.0 * limit, "kinematic {kin_lateral}");
+        // The parameters before the calibration (μ 0.5, an open differential: no
+        // locked-drive moment) make a neutral-steer car that follows the kinematic radius
+        // at low speed and slides wide at full lock. With the defaults (μ 0.8, the locked
+        // drive) it turns on about twice that radius (the simapp's car,
+        // tests/car_calibration.rs).
+        let open = CarParams {
+            dynamics: DynamicParams {
+                friction: 0.5,
+                drive_slip_stiffness: 0.0,
+                ..DynamicParams::default()
+            },
+            ..dynamic()
+        };
+        for (p, locked) in [(open, false), (dynamic(), true)] {
+            let limit = p.dynamics.friction * GRAVITY;
+            let kin_params = CarParams::default();
+            let mut settled_runs = 0;
+            for deg in [10.0f64, 20.0, 30.0] {
+                let delta = deg.to_radians();
+                let kinematic_radius = p.wheelbase() / delta.tan();
+                for i in 1..=20 {
+                    let speed = 0.2 * i as f64;
+                    let (radius, lateral, most, settled, c) = steady(&p, delta, speed, 30.0);
+                    let what = format!(
+                        "locked {locked}, {deg}° {speed:.1} m/s: radius {radius:.4} (kinematic \
+                         {kinematic_radius:.4}), a {lateral:.4}, max a {most:.4}, settled {settled}, {c:?}"
+                    );
+                    // The tyres never push the car harder than μ g, steady or not.
+                    assert!(most.is_finite() && most <= limit * 1.01, "{what}");
+                    if settled {
+                        settled_runs += 1;
+                        assert!(lateral <= limit * 1.001, "{what}");
+                    }
+                    if speed <= 0.6 {
+                        assert!(settled, "{what}");
+                        if locked {
+                            assert!((1.7..2.3).contains(&(radius / kinematic_radius)), "{what}");
+                        } else {
+                            let tolerance = if speed <= 0.4 { 0.01 } else { 0.03 };
+                            assert!((radius / kinematic_radius - 1.0).abs() < tolerance, "{what}");
+                        }
+                    }
+                    if deg == 30.0 && speed >= 2.0 && !locked {
+                        // Full lock, too fast: the front slides wide and the car cannot hold speed.
+                        assert!(settled, "{what}");
+                        assert!(radius > 1.2 * kinematic_radius && c.speed < speed - 0.3, "{what}");
+                        assert!(lateral > 0.75 * limit, "{what}");
+                        // The same measure catches a car that never slides.
+                        let (_, kin_lateral, _, _, _) = steady(&kin_params, delta, speed, 2.0);
+                        assert!(kin_lateral > 2.0 * limit, "kinematic {kin_lateral}");
+                    }
                 }
             }
+            // Near the limit at small steering angles the speed hunts (the motor pushes, the
+            // tyres saturate, the front drag slows the car), but most runs settle.
+            assert!(settled_runs >= 45, "locked {locked}: {settled_runs} of 60 settled");
         }
-        // Near the limit at small steering angles the speed hunts (the motor pushes, the
-        // tyres saturate, the front drag slows the car), but most runs settle.
-        assert!(settled_runs >= 45, "{settled_runs} of 60 settled");
     }
 
     #[test]
@@ -519,7 +593,7 @@ mod tests {
         assert!((cg_x + 0.000868).abs() < 1e-5, "{cg_x}");
         assert!((izz - 0.0850).abs() < 5e-4, "{izz}");
         let d = DynamicParams::default();
-        assert_eq!((d.mass, d.cg_x, d.yaw_inertia, d.friction), (mass, cg_x, izz, 0.5));
+        assert_eq!((d.mass, d.cg_x, d.yaw_inertia, d.friction), (mass, cg_x, izz, 0.8));
         let p = CarParams::default();
         assert!(d.validate(p.rear_axle_x, p.front_axle_x).is_ok());
         let cases = [
@@ -575,6 +649,7 @@ mod tests {
                     yaw_inertia: pick(1, 1e-4, 1.0) * pick(0, 0.01, 1000.0),
                     friction: pick(2, 0.01, 5.0),
                     cornering_stiffness: pick(3, 0.1, 1000.0),
+                    drive_slip_stiffness: pick(2, 0.0, 1000.0),
                     cg_x: pick(4, rear + 1e-6, front - 1e-6),
                     substeps: if bits >> 6 & 1 == 0 { 1 } else { 16 },
                 },

@@ -3,9 +3,11 @@
 //! The simapp drives the car through Gazebo joint controllers (facts §3.1): the same steering
 //! angle on both front hinges (no Ackermann geometry) and one wheel speed for all four
 //! wheels. With the v6 "kinematics" controllers the joints follow their commands almost at
-//! once, so a kinematic bicycle is the faithful fast model. The first-order lags below
-//! stand in for the controller transient of the older effort controllers; set a time
-//! constant to 0 to get the instant v6 behaviour.
+//! once, so a kinematic bicycle is a fast model of them — except in turns: with no
+//! differential the simapp's car turns on about twice the kinematic radius (its
+//! sim-traces, `tests/car_calibration.rs`), which only the dynamic model reproduces. The
+//! first-order lags below stand in for the controller transient of the older effort
+//! controllers; set a time constant to 0 to get the instant v6 behaviour.
 //!
 //! [`CarModel`] picks the motion model (`[car] model` in the config):
 //! - [`kinematic`] (default): the rear axle never slides; the car turns on radius L/tan δ at
@@ -50,6 +52,21 @@ impl CarModel {
         match self {
             CarModel::Kinematic => "kinematic",
             CarModel::Dynamic => "dynamic",
+        }
+    }
+
+    /// `[car] speed_time_constant` when the config does not set it (s).
+    ///
+    /// The kinematic car stands in for the whole drive train with a 0.1 s lag. The dynamic
+    /// car's drive is friction-limited instead, like the simapp v6 car, whose wheel joints
+    /// are set to the commanded speed at once (`racecar_control_kinematics.yaml`, velocity
+    /// interface): its sim-traces ramp up at a nearly constant 7.7 m/s² and stop at the
+    /// command. A lag on top of the grip limit made the dynamic car reach 2.5 m/s in 9
+    /// steps instead of the simapp's 5, so it has none.
+    pub fn default_speed_time_constant(self) -> f64 {
+        match self {
+            CarModel::Kinematic => CarParams::default().speed_time_constant,
+            CarModel::Dynamic => 0.0,
         }
     }
 }
