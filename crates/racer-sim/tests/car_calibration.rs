@@ -10,11 +10,11 @@
 
 use racer_sim::car::{CarModel, CarParams, CarState, Command};
 use racer_sim::config::{EnvConfig, Sensor};
-use racer_sim::driver::{drive_episode, PurePursuit};
-use racer_sim::env::EnvShared;
-use racer_sim::episode::EpisodeStatus;
+use racer_sim::{drive_episode, PurePursuit};
+use racer_sim::EnvShared;
+use racer_sim::EpisodeStatus;
 use racer_sim::geometry::{wrap_angle, Pose};
-use racer_sim::vec_env::VecEnv;
+use racer_sim::VecEnv;
 use racer_sim::{Actions, VectorEnv};
 
 const STEP: f64 = 1.0 / 15.0;
