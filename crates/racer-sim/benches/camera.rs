@@ -1,7 +1,8 @@
-//! Camera render time: one stereo observation (both 160×120 images) on reInvent2019_wide.
+//! Camera render time: one stereo observation (both 160×120 images) and one front-camera
+//! observation on reInvent2019_wide.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use racer_sim::camera::{CameraConfig, CameraRenderer};
+use racer_sim::camera::{CameraConfig, CameraKind, CameraRenderer};
 use racer_sim::geometry::{Pose, Vec2};
 use racer_sim::scene::{ObjectKind, SceneObject};
 use racer_sim::track::{LoadOptions, Track};
@@ -36,6 +37,19 @@ fn camera(c: &mut Criterion) {
         .collect();
     c.bench_function("camera/stereo_160x120_6_boxes", |b| {
         b.iter(|| renderer.render(black_box(&car), black_box(&boxes), &mut out))
+    });
+
+    let front_cfg = CameraConfig {
+        kind: CameraKind::FrontRgb,
+        ..CameraConfig::default()
+    };
+    let front = CameraRenderer::new(&front_cfg, &track);
+    let mut front_out = vec![0u8; front_cfg.image_len()];
+    c.bench_function("camera/front_160x120_no_objects", |b| {
+        b.iter(|| front.render(black_box(&car), &[], &mut front_out))
+    });
+    c.bench_function("camera/front_160x120_6_boxes", |b| {
+        b.iter(|| front.render(black_box(&car), black_box(&boxes), &mut front_out))
     });
 
     c.bench_function("camera/new_reInvent2019_wide", |b| {
