@@ -11,8 +11,9 @@ same (read from deepracer 0.1.4's source):
   `image`, `cpus`, `memory`, `cache`, `manage_container`, `host` and `port` are accepted and
   have nothing to do here (there is no container);
 - the observation `Dict` of exactly the configured sensors: `STEREO_CAMERAS` uint8
-  `(2, 120, 160)`, `FRONT_FACING_CAMERA` uint8 `(3, 120, 160)`, `LIDAR` float32 `(64,)` with
-  the space's `low=0.15, high=inf` and readings up to 2 m, as the package's patched simulator;
+  `(2, 120, 160)`, `FRONT_FACING_CAMERA` uint8 `(1, 120, 160)` (one grey channel: what the
+  simapp's network and the car see, docs/interop.md), `LIDAR` float32 `(64,)` with the
+  space's `low=0.15, high=inf` and readings up to 2 m, as the package's patched simulator;
 - `Discrete(n)` over the action list, or `Box(-1, 1, (2,), float64)` as
   `[steering, speed]` scaled onto the continuous action space's bounds;
 - the reward is `reward_function(info["reward_params"])`, the package's centre-line function
@@ -315,16 +316,14 @@ class DeepRacerEnv(gym.Env):
         return obs, reward, terminated, truncated, info
 
     def render(self, mode: str = "rgb_array"):
-        """The last camera image, uint8 HWC (stereo: both frames side by side, grey as RGB)."""
+        """The last camera image, uint8 HWC, grey as RGB (stereo: both frames side by side)."""
         obs = self._env._buf.obs_dict(0)
         cams = [s for s in self.observation_space.spaces if "CAMERA" in s]
         if not cams:
             raise ValueError("render() needs a camera sensor in agent_config['sensor']")
-        image = obs[cams[-1]]
-        if image.shape[0] == 2:
-            grey = np.hstack(list(image))
-            return np.stack([grey] * 3, axis=-1)
-        return np.ascontiguousarray(image.transpose(1, 2, 0))
+        # Every channel is one grey frame: the two stereo eyes, or the front camera's luma.
+        grey = np.hstack(list(obs[cams[-1]]))
+        return np.stack([grey] * 3, axis=-1)
 
     def close(self, cache: Optional[bool] = None):
         self._last = None

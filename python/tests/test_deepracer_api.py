@@ -42,7 +42,8 @@ def test_spaces_and_info_are_the_package_s():
 
     cont = gym.make("racer/DeepRacer-v0", agent_config=CONTINUOUS)
     assert cont.action_space == gym.spaces.Box(-1, 1, (2,), np.float64)
-    assert cont.observation_space["FRONT_FACING_CAMERA"].shape == (3, 120, 160)
+    # The front camera is one grey channel, as the simapp's network and the car see it.
+    assert cont.observation_space["FRONT_FACING_CAMERA"].shape == (1, 120, 160)
     check_env(cont.unwrapped)
     obs, info = cont.reset(seed=0)
     assert set(obs) == {"FRONT_FACING_CAMERA", "LIDAR"}
@@ -52,7 +53,9 @@ def test_spaces_and_info_are_the_package_s():
     assert info["reward_params"]["speed"] == pytest.approx(2.0)
     assert set(info) == {"reward_params", "episode_status", "goal"} and info["goal"] is None
     assert set(info["episode_status"]) == STATUS and not any(info["episode_status"].values())
-    assert cont.render().shape == (120, 160, 3)
+    frame = cont.render()
+    assert frame.shape == (120, 160, 3)
+    assert (frame == obs["FRONT_FACING_CAMERA"][0][:, :, None]).all()
     assert env.reset(seed=0) and env.render().shape == (120, 320, 3)
 
 

@@ -13,8 +13,8 @@ import racer
 MODELS = {
     # The paper's network: stereo cameras + LiDAR, the five discrete actions.
     "paper": {"sensor": ["STEREO_CAMERAS", "LIDAR"]},
-    # The single front camera (racer's is RGB), discrete.
-    "rgb": {"sensor": ["FRONT_FACING_CAMERA"]},
+    # The single front camera, discrete: the car feeds it one grey channel, [1, 120, 160, 1].
+    "front": {"sensor": ["FRONT_FACING_CAMERA"]},
     # A continuous action space on the paper's sensors.
     "continuous": {
         "sensor": ["STEREO_CAMERAS", "LIDAR"],
@@ -23,6 +23,14 @@ MODELS = {
 }
 PREFIX = "main_level/agent/main/online/network_0"
 OUTPUT = "main_level/agent/main/online/network_1/ppo_head_0/policy"
+# What the car feeds each sensor's input (NHWC images): the stereo pair as two grey channels,
+# the front camera as one (aws-deepracer-inference-pkg image_process.cpp converts the frame
+# to grey; webserver-pkg constants.py MODEL_CHANNELS = 1), LiDAR as its 64 ranges.
+CAR_INPUTS = {
+    "STEREO_CAMERAS": [1, 120, 160, 2],
+    "FRONT_FACING_CAMERA": [1, 120, 160, 1],
+    "LIDAR": [1, 64],
+}
 
 
 def checkpoint(tmp_path, env):
@@ -56,6 +64,7 @@ def feeds(obs):
             f[f"{PREFIX}/{k}/{k}"] = v.transpose(1, 2, 0)[None].astype(np.float32)
         else:
             f[f"{PREFIX}/{k}/{k}"] = v[None].astype(np.float32)
+        assert list(f[f"{PREFIX}/{k}/{k}"].shape) == CAR_INPUTS[k], (k, f[f"{PREFIX}/{k}/{k}"].shape)
     return f
 
 
@@ -83,12 +92,16 @@ def test_exported_models_act_as_racer_does(tmp_path, racer_bin, name):
     graph = tf.Graph()
     with graph.as_default():
         tf.compat.v1.import_graph_def(graph_def, name="")
+    # Each input placeholder is what the car feeds (a front camera: one grey channel).
+    for k in env_cfg["sensor"]:
+        assert graph.get_tensor_by_name(f"{PREFIX}/{k}/{k}:0").shape.as_list() == CAR_INPUTS[k], k
     with tf.compat.v1.Session(graph=graph) as sess:
         got_tf = np.concatenate([sess.run(f"{OUTPUT}:0", {f"{k}:0": v for k, v in feeds(o).items()}) for o in obs])
 
     import onnxruntime as ort
 
     sess = ort.InferenceSession(str(out / "model.onnx"), providers=["CPUExecutionProvider"])
+    assert {i.name: i.shape for i in sess.get_inputs()} == {f"{PREFIX}/{k}/{k}": CAR_INPUTS[k] for k in env_cfg["sensor"]}
     got_onnx = np.concatenate([sess.run([OUTPUT], feeds(o))[0] for o in obs])
 
     for got in (got_tf, got_onnx):

@@ -89,6 +89,19 @@ pub fn read_meta(json: &Path) -> Result<CheckpointMeta, RlError> {
     Ok(meta)
 }
 
+/// An observation of checkpoint `json` that this build has no encoder for (e.g. the 3-channel
+/// front camera racer trained on before it matched the car's one grey channel) is the
+/// checkpoint not fitting: [`RlError::CheckpointMismatch`], naming the file.
+fn unfit(json: &Path, e: RlError) -> RlError {
+    match e {
+        RlError::UnsupportedObservation(what) => RlError::CheckpointMismatch {
+            path: json.into(),
+            what,
+        },
+        e => e,
+    }
+}
+
 /// The JSON of the newest checkpoint in `dir` (by iteration), if any.
 pub fn latest_in(dir: &Path) -> Result<Option<PathBuf>, RlError> {
     Ok(all_in(dir)?.pop().map(|(_, p)| p))
@@ -311,7 +324,8 @@ impl LoadedPolicy {
             &meta.observation_spec,
             &meta.action_spec,
             &meta.config.policy,
-        )?;
+        )
+        .map_err(|e| unfit(json, e))?;
         load_weights(&vs, json, &meta)?;
         Ok(LoadedPolicy {
             policy,
@@ -405,7 +419,8 @@ impl Trainer {
     /// counters. The env is reset on the next iteration (env state is not checkpointed).
     pub fn resume(json: &Path) -> Result<Trainer, RlError> {
         let meta = read_meta(json)?;
-        let mut t = Trainer::new(meta.config.clone(), &meta.observation_spec, &meta.action_spec)?;
+        let mut t =
+            Trainer::new(meta.config.clone(), &meta.observation_spec, &meta.action_spec).map_err(|e| unfit(json, e))?;
         t.load(json, LoadMode::Resume)?;
         Ok(t)
     }
@@ -421,7 +436,8 @@ impl Trainer {
     pub fn resume_as(json: &Path, config: &TrainerConfig) -> Result<Trainer, RlError> {
         let meta = read_meta(json)?;
         check_resumable(json, &meta, config)?;
-        let mut t = Trainer::new(config.clone(), &meta.observation_spec, &meta.action_spec)?;
+        let mut t =
+            Trainer::new(config.clone(), &meta.observation_spec, &meta.action_spec).map_err(|e| unfit(json, e))?;
         t.load(json, LoadMode::Resume)?;
         Ok(t)
     }

@@ -1,11 +1,12 @@
 //! The actor-critic network (paper §3.1 "Function approximation").
 //!
 //! The encoder is chosen from the [`ObsSpec`]:
-//! - DeepRacer sensors (`STEREO_CAMERAS` u8 `[2, H, W]`, `FRONT_FACING_CAMERA` u8 `[3, H, W]`,
+//! - DeepRacer sensors (`STEREO_CAMERAS` u8 `[2, H, W]`, `FRONT_FACING_CAMERA` u8 `[1, H, W]`,
 //!   `LIDAR` f32 `[64]`, any subset): each camera image is scaled from 0–255 to [0, 1] (the
 //!   paper's pitfall); each stereo eye has its own 2-D CNN, the two maps are concatenated along
-//!   channels and go through another 2-D CNN, are flattened and projected to 96; the single RGB
-//!   camera is one 3-channel CNN branch with the same shape; LiDAR goes through a 1-D CNN to 32.
+//!   channels and go through another 2-D CNN, are flattened and projected to 96; the single
+//!   front camera (one grey channel, as the simapp's network and the car see it) is one CNN
+//!   branch with the same shape; LiDAR goes through a 1-D CNN to 32.
 //!   Latent = concatenation (128 for stereo + LiDAR).
 //! - Plain vector observations (only f32 parts, e.g. CartPole's `state`): an MLP.
 //!
@@ -72,7 +73,7 @@ pub struct PolicyConfig {
     pub camera_conv1: ConvSpec,
     /// Second conv of each camera branch: 32 channels, k4, s2.
     pub camera_conv2: ConvSpec,
-    /// Conv over the channel-concatenated eyes (or the RGB branch's third conv): 64, k3, s1.
+    /// Conv over the channel-concatenated eyes (or the front camera branch's third conv): 64, k3, s1.
     pub camera_fuse_conv: ConvSpec,
     /// Camera projection width (96).
     pub camera_latent: i64,
@@ -358,6 +359,20 @@ fn part_frames(buf: &Tensor, part: &ObsPart, frames: i64) -> Tensor {
         .narrow(2, part.offset as i64, part.len() as i64)
 }
 
+/// Channels of the `FRONT_FACING_CAMERA` observation: one grey (luma) channel. The simapp
+/// feeds its network the camera through `ObservationRGBToYFilter` (deepracer-simapp
+/// `bundle/markov/sagemaker_graph_manager.py`, `get_graph_manager`) and the car's inference
+/// node converts its frame to grey (aws-deepracer-inference-pkg `image_process.cpp`,
+/// `Grey::processImage`), so a model trained on colour would not run on the car.
+pub const FRONT_CAMERA_CHANNELS: usize = 1;
+
+/// Appended to the error for a front camera of another channel count: racer itself rendered
+/// it as RGB `[3, H, W]` before it matched the car, so such a checkpoint is most likely one
+/// of those.
+const RGB_FRONT_CAMERA_HINT: &str = ": racer's FRONT_FACING_CAMERA is one grey channel [1, H, W], as the \
+     DeepRacer car feeds it; a network trained on the former 3-channel RGB front camera cannot \
+     read it (retrain the model)";
+
 #[derive(Debug)]
 struct CameraCnn {
     conv1: Conv,
@@ -381,7 +396,8 @@ impl CameraCnn {
     }
 }
 
-/// A camera branch: the stereo pair (two eye CNNs + fuse conv) or one RGB CNN, then a projection.
+/// A camera branch: the stereo pair (two eye CNNs + fuse conv) or the front camera's one grey
+/// CNN, then a projection.
 #[derive(Debug)]
 struct CameraBranch {
     part: ObsPart,
@@ -395,11 +411,14 @@ struct CameraBranch {
 impl CameraBranch {
     fn new(p: nn::Path, part: &ObsPart, cfg: &PolicyConfig) -> Result<Self, RlError> {
         let stereo = part.name == "STEREO_CAMERAS";
-        let want_ch = if stereo { 2 } else { 3 };
+        let want_ch = if stereo { 2 } else { FRONT_CAMERA_CHANNELS };
         if part.dtype != ObsDtype::U8 || part.shape.len() != 3 || part.shape[0] != want_ch {
             return Err(RlError::UnsupportedObservation(format!(
-                "{} must be u8 [{want_ch}, H, W], got {:?} {:?}",
-                part.name, part.dtype, part.shape
+                "{} must be u8 [{want_ch}, H, W], got {} {:?}{}",
+                part.name,
+                part.dtype.as_str(),
+                part.shape,
+                if stereo { "" } else { RGB_FRONT_CAMERA_HINT }
             )));
         }
         let (c, h, w) = (part.shape[0] as i64, part.shape[1] as i64, part.shape[2] as i64);
@@ -422,7 +441,7 @@ impl CameraBranch {
                 CameraCnn::new(&p / "right", frames, cfg),
             ]
         } else {
-            vec![CameraCnn::new(&p / "rgb", 3 * frames, cfg)]
+            vec![CameraCnn::new(&p / "grey", frames, cfg)]
         };
         let fuse_in = cfg.camera_conv2.out_channels * eyes.len() as i64;
         let fuse = conv2d(&p / "fuse", fuse_in, &cfg.camera_fuse_conv, cfg.conv_layout);
@@ -449,7 +468,7 @@ impl CameraBranch {
                 / 255.0,
             k,
         );
-        // Each eye sees its own frames as channels; the RGB CNN frames × colours.
+        // Each eye sees its own frames as channels; so does the front camera's grey CNN.
         let maps: Vec<Tensor> = if self.eyes.len() == 2 {
             (0..2)
                 .map(|e| self.eyes[e as usize].forward(&img.select(2, e), k))
@@ -921,7 +940,7 @@ mod tests {
             parts.push(("STEREO_CAMERAS", ObsDtype::U8, vec![2, 120, 160], 0.0, 255.0));
         }
         if front {
-            parts.push(("FRONT_FACING_CAMERA", ObsDtype::U8, vec![3, 120, 160], 0.0, 255.0));
+            parts.push(("FRONT_FACING_CAMERA", ObsDtype::U8, vec![1, 120, 160], 0.0, 255.0));
         }
         ObsSpec::new(&parts)
     }
@@ -999,8 +1018,8 @@ mod tests {
 
     /// Channels-last and plain convolutions are the same function of the same parameters:
     /// outputs and every gradient agree to float summation order (relative 1e-4; seen: 1.7e-6
-    /// here, at most 2.3e-6 over seeds 1–5 at batch 6), on the stereo pair and on the RGB
-    /// branch, at the smallest batch that runs channels-last. Seeded: with
+    /// here, at most 2.3e-6 over seeds 1–5 at batch 6), on the stereo pair and on the
+    /// front camera's branch, at the smallest batch that runs channels-last. Seeded: with
     /// unlucky weights a ReLU input within rounding of 0 flips and moves one bias gradient
     /// by more (once 7e-3, unseeded).
     #[test]

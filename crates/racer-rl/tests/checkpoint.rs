@@ -293,3 +293,50 @@ fn a_resume_refuses_other_settings_by_name_but_takes_new_iterations() {
     assert!((lr.unwrap() - 2.25e-4).abs() < 1e-9, "{lr:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A checkpoint of racer's former front camera (3-channel RGB `[3, H, W]`, before it became
+/// the car's one grey channel) is refused wherever it is loaded, naming the file, both shapes
+/// and why; it never reaches the weights.
+#[test]
+fn a_checkpoint_of_the_former_rgb_front_camera_is_refused() {
+    let (h, w) = (40, 60);
+    let front = |c: usize| ObsSpec::new(&[("FRONT_FACING_CAMERA", ObsDtype::U8, vec![c, h, w], 0.0, 255.0)]);
+    let action = ActionSpec::Discrete { n: 3 };
+    let t = Trainer::new(small_config(2), &front(1), &action).unwrap();
+    let dir = tmp("rgb-front");
+    let json = t.save_checkpoint(&dir, "ckpt", None).unwrap();
+    // What the former build wrote: the same file with a 3-channel camera in its spec.
+    let mut meta = read_meta(&json).unwrap();
+    meta.observation_spec = front(3);
+    let old = dir.join("old.json");
+    std::fs::write(&old, serde_json::to_string(&meta).unwrap()).unwrap();
+    let expect = |r: Result<(), RlError>, shapes: &[&str]| match r {
+        Err(e @ RlError::CheckpointMismatch { .. }) => {
+            let msg = e.to_string();
+            assert!(msg.contains("old.json") && msg.contains("FRONT_FACING_CAMERA"), "{msg}");
+            assert!(msg.contains("former 3-channel RGB front camera"), "{msg}");
+            for s in shapes {
+                assert!(msg.contains(s), "{s} in {msg}");
+            }
+        }
+        other => panic!("expected a mismatch, got {other:?}"),
+    };
+    // Loading it for acting (export, eval, video, the Python policy) or resuming it.
+    expect(
+        racer_rl::checkpoint::LoadedPolicy::load(&old, Some(DeviceChoice::Cpu)).map(|_| ()),
+        &["[1, H, W]", "[3, 40, 60]"],
+    );
+    expect(Trainer::resume(&old).map(|_| ()), &["[1, H, W]", "[3, 40, 60]"]);
+    // Loading it into a network of today's grey camera (a warm start or a resume as
+    // configured): both shapes, channels first.
+    for mode in [LoadMode::WeightsOnly, LoadMode::Resume] {
+        let mut now = Trainer::new(small_config(2), &front(1), &action).unwrap();
+        expect(
+            now.load(&old, mode),
+            &["[3, 40, 60]", "[1, 40, 60]", "3×40×60 vs 1×40×60"],
+        );
+    }
+    // The checkpoint as saved loads.
+    assert!(racer_rl::checkpoint::LoadedPolicy::load(&json, Some(DeviceChoice::Cpu)).is_ok());
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -40,7 +40,7 @@ fn camera(c: &mut Criterion) {
     });
 
     let front_cfg = CameraConfig {
-        kind: CameraKind::FrontRgb,
+        kind: CameraKind::Front,
         ..CameraConfig::default()
     };
     let front = CameraRenderer::new(&front_cfg, &track);

@@ -616,7 +616,7 @@ impl EnvConfig {
         let kind = if self.sensor.contains(&Sensor::StereoCameras) {
             CameraKind::Stereo
         } else if self.sensor.contains(&Sensor::FrontFacingCamera) {
-            CameraKind::FrontRgb
+            CameraKind::Front
         } else {
             return None;
         };
@@ -694,7 +694,7 @@ speed_time_constant = 0.0
             vec![(0.25, Lane::Inner), (0.5, Lane::Outer)]
         );
         assert_eq!(c.bot_params().speed, 0.5);
-        assert_eq!(c.camera_config().unwrap().kind, CameraKind::FrontRgb);
+        assert_eq!(c.camera_config().unwrap().kind, CameraKind::Front);
         assert_eq!(c.action_space.type_name(), "continuous");
         assert_eq!(c.car_params().speed_time_constant, 0.0);
     }

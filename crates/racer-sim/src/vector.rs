@@ -150,13 +150,27 @@ impl ObsSpec {
                         q.shape,
                         if p.shape.len() == 3 && q.shape.len() == 3 {
                             format!(
-                                " (channels × height × width: {}×{}×{} vs {}×{}×{})",
-                                p.shape[0], p.shape[1], p.shape[2], q.shape[0], q.shape[1], q.shape[2]
+                                " (channels × height × width: {}×{}×{} vs {}×{}×{}){}",
+                                p.shape[0],
+                                p.shape[1],
+                                p.shape[2],
+                                q.shape[0],
+                                q.shape[1],
+                                q.shape[2],
+                                // racer rendered the front camera as RGB before it matched the
+                                // car's one grey channel: name the likely cause.
+                                if p.name == "FRONT_FACING_CAMERA" && p.shape[0] == 3 && q.shape[0] == 1 {
+                                    "; the model was trained on racer's former 3-channel RGB front \
+                                     camera, which is one grey channel now (as the DeepRacer car feeds \
+                                     it): retrain it"
+                                } else {
+                                    ""
+                                }
                             )
                         } else {
                             String::new()
                         }
-                    ))
+                    ));
                 }
                 _ => {}
             }
@@ -453,6 +467,14 @@ mod tests {
         assert!(d.contains("2×120×160 vs 2×120×80"), "{d}");
         let d = both.layout_difference(&ObsSpec::new(&[stereo(160), lidar])).unwrap();
         assert!(d.contains("another order"), "{d}");
+        // A model of racer's former RGB front camera in today's grey one: both shapes, and why.
+        let front = |c: usize| ObsSpec::new(&[("FRONT_FACING_CAMERA", ObsDtype::U8, vec![c, 120, 160], 0.0, 255.0)]);
+        let d = front(3).layout_difference(&front(1)).unwrap();
+        assert!(d.contains("[3, 120, 160]") && d.contains("[1, 120, 160]"), "{d}");
+        assert!(
+            d.contains("3×120×160 vs 1×120×160") && d.contains("former 3-channel RGB"),
+            "{d}"
+        );
     }
 
     #[test]

@@ -59,14 +59,15 @@ fn observations_are_frozen() {
     println!("hash {hash:#018x}, {episodes} episodes");
     assert!(episodes > 0, "random driving must end some episodes");
     assert_eq!(hash, 0x4942_1776_36f5_59d3);
-    // The RGB camera, the sector LiDAR and the dynamic car.
-    let mut rgb = busy_config();
-    rgb.sensor = vec![Sensor::FrontFacingCamera, Sensor::SectorLidar];
-    rgb.car.model = CarModel::Dynamic;
-    let (hash, episodes) = fingerprint(&rgb, 2, 150);
+    // The front camera, the sector LiDAR and the dynamic car. Re-recorded when the front
+    // camera became one grey channel (it was 3-channel RGB, hash 0x69f7_7d9c_aa80_9b5a).
+    let mut front = busy_config();
+    front.sensor = vec![Sensor::FrontFacingCamera, Sensor::SectorLidar];
+    front.car.model = CarModel::Dynamic;
+    let (hash, episodes) = fingerprint(&front, 2, 150);
     println!("hash {hash:#018x}, {episodes} episodes");
     assert!(episodes > 0, "random driving must end some episodes");
-    assert_eq!(hash, 0x69f7_7d9c_aa80_9b5a);
+    assert_eq!(hash, 0x1abb_ca68_814e_4ef9);
 }
 
 #[test]

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use racer_sim::camera::{CameraConfig, CameraKind};
+use racer_sim::camera::CameraConfig;
 use racer_sim::geometry::{OrientedRect, Vec2};
 use racer_sim::scene::{ObjectKind, SceneObject};
 use racer_sim::track::Track;
@@ -22,17 +22,16 @@ pub fn register_font() {
     });
 }
 
-/// The camera image(s) the agent saw as one RGB8 picture `(width, height, pixels)`, side by
-/// side (left eye on the left), each enlarged `scale`× with nearest-neighbour so single pixels
-/// stay visible.
+/// The camera image(s) the agent saw as one RGB8 picture `(width, height, pixels)`: every
+/// camera image is grey (the stereo eyes, the front camera's luma), drawn side by side (left
+/// eye on the left), each enlarged `scale`× with nearest-neighbour so single pixels stay
+/// visible.
 pub fn camera_rgb(cfg: &CameraConfig, image: &[u8], scale: usize) -> (usize, usize, Vec<u8>) {
     let (w, h) = (cfg.width, cfg.height);
     let scale = scale.max(1);
     let plane = w * h;
-    let (views, rgb) = match cfg.kind {
-        CameraKind::Stereo => (2, false),
-        CameraKind::FrontRgb => (1, true),
-    };
+    // One picture per channel: each is one camera's grey image.
+    let views = cfg.channels();
     let gap = 4;
     let out_w = views * w * scale + (views - 1) * gap;
     let out_h = h * scale;
@@ -41,19 +40,10 @@ pub fn camera_rgb(cfg: &CameraConfig, image: &[u8], scale: usize) -> (usize, usi
         for y in 0..out_h {
             for x in 0..w * scale {
                 let (sx, sy) = (x / scale, y / scale);
-                let px = if rgb {
-                    [
-                        image[sy * w + sx],
-                        image[plane + sy * w + sx],
-                        image[2 * plane + sy * w + sx],
-                    ]
-                } else {
-                    let g = image[v * plane + sy * w + sx];
-                    [g, g, g]
-                };
+                let g = image[v * plane + sy * w + sx];
                 let ox = v * (w * scale + gap) + x;
                 let o = (y * out_w + ox) * 3;
-                buf[o..o + 3].copy_from_slice(&px);
+                buf[o..o + 3].copy_from_slice(&[g, g, g]);
             }
         }
     }

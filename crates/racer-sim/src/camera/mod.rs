@@ -18,8 +18,12 @@
 //! - Objects are ray-cast (slab test in the box frame) only inside their screen bounding
 //!   rectangle, nearest hit wins (depth = distance along the pixel's ray).
 //!
-//! Greyscale values are the PIL `'L'` luma (ITU-R 601) of the colours, as the simapp's
-//! `STEREO_CAMERAS` observation. All per-pixel work is `f32`; `render` allocates nothing.
+//! Every image is greyscale: the PIL `'L'` luma (ITU-R 601) of the colours, as the simapp's
+//! `STEREO_CAMERAS` observation, and as its network sees `FRONT_FACING_CAMERA` (the RGB frame
+//! goes through Coach's `ObservationRGBToYFilter` before the network, deepracer-simapp
+//! `bundle/markov/sagemaker_graph_manager.py`; the car converts its frame to grey too). The
+//! texture and the object colours are luma already, so a frame is one bilinear grey tap per
+//! pixel, not three. All per-pixel work is `f32`; `render` allocates nothing.
 
 use crate::geometry::{Pose, Vec2};
 use crate::scene::{ObjectKind, SceneObject};
@@ -31,8 +35,9 @@ use std::sync::Arc;
 pub enum CameraKind {
     /// `STEREO_CAMERAS`: two greyscale images, channel 0 = left camera, channel 1 = right.
     Stereo,
-    /// `FRONT_FACING_CAMERA`: one RGB camera on the car's axis, channels R, G, B.
-    FrontRgb,
+    /// `FRONT_FACING_CAMERA`: one camera on the car's axis, one grey (luma) channel: what the
+    /// simapp's network and the car's model read (see the module docs).
+    Front,
 }
 
 /// Camera geometry and image size. [`Default`] gives the DeepRacer values
@@ -54,7 +59,7 @@ pub struct CameraConfig {
     /// Optical centre height above the floor (m); default 0.130.
     pub mount_z: f64,
     /// Stereo baseline (m): the cameras sit at y = ±baseline/2; default 0.06. Unused by
-    /// [`CameraKind::FrontRgb`].
+    /// [`CameraKind::Front`].
     pub baseline: f64,
     /// Objects whose footprint is farther than this from the camera are not drawn (m);
     /// default 10 (they would be a few pixels at most).
@@ -88,11 +93,12 @@ const MAX_WIDTH: usize = 2048;
 const MAX_HEIGHT: usize = 2048;
 
 impl CameraConfig {
-    /// Channels per image: 2 for stereo (left, right), 3 for RGB.
+    /// Channels per image, one grey image each: 2 for stereo (left, right), 1 for the front
+    /// camera.
     pub fn channels(&self) -> usize {
         match self.kind {
             CameraKind::Stereo => 2,
-            CameraKind::FrontRgb => 3,
+            CameraKind::Front => 1,
         }
     }
 
@@ -188,10 +194,10 @@ pub struct CameraRenderer {
     /// One per pixel, row-major (what `runs` and `taps` are made of; the tests read it).
     #[cfg(test)]
     rays: Vec<FloorRay>,
-    /// The sky shade in the output colour space.
-    sky: [f32; 3],
-    /// Object face colours in the output colour space: [kind][face] (kind 0 = box, 1 = bot).
-    faces: [[[u8; 3]; 3]; 2],
+    /// The sky's grey.
+    sky: u8,
+    /// Object face greys: [kind][face] (kind 0 = box, 1 = bot).
+    faces: [[u8; 3]; 2],
 }
 
 /// What a rig's geometry fixes for every frame: the pixels' floor taps, in texels of a given
@@ -289,8 +295,7 @@ impl CameraRenderer {
 
     fn with_options(cfg: &CameraConfig, track: &Track, opts: RayOptions) -> Self {
         debug_assert!(cfg.validate().is_ok(), "invalid camera config: {:?}", cfg.validate());
-        let rgb = cfg.kind == CameraKind::FrontRgb;
-        let texture = FloorTexture::build(track, rgb, &FloorColours::default(), FloorTexture::texel_for(track));
+        let texture = FloorTexture::build(track, &FloorColours::default(), FloorTexture::texel_for(track));
         let cam = Pinhole::new(cfg);
         let rig = RigTables::build(cfg, &cam, texture.texel, opts);
         Self::assemble(cfg, Arc::new(texture), Arc::new(rig))
@@ -306,14 +311,13 @@ impl CameraRenderer {
         let Some(first) = rigs.first() else {
             return Vec::new();
         };
-        let rgb = first.kind == CameraKind::FrontRgb;
         let texel = floors
             .iter()
             .map(|(t, _)| FloorTexture::texel_for(t))
             .fold(0.0, f64::max);
         let textures: Vec<Arc<FloorTexture>> = floors
             .iter()
-            .map(|(track, colours)| Arc::new(FloorTexture::build(track, rgb, colours, texel)))
+            .map(|(track, colours)| Arc::new(FloorTexture::build(track, colours, texel)))
             .collect();
         let mut out = Vec::with_capacity(rigs.len() * floors.len());
         for rig in rigs {
@@ -334,17 +338,10 @@ impl CameraRenderer {
     }
 
     fn assemble(cfg: &CameraConfig, texture: Arc<FloorTexture>, rig: Arc<RigTables>) -> Self {
-        let rgb = cfg.kind == CameraKind::FrontRgb;
-        let to_out = |c: Rgb| -> [u8; 3] {
-            if rgb {
-                c
-            } else {
-                [luma(c), 0, 0]
-            }
-        };
+        // Shade the colour, then take its luma: the grey a camera would see of the shaded face.
         let shade = |c: Rgb, k: f32| -> Rgb { c.map(|x| (x as f32 * k).round().min(255.0) as u8) };
-        let faces = [BOX_COLOUR, BOT_COLOUR].map(|c| FACE_SHADE.map(|k| to_out(shade(c, k))));
-        let sky = to_out(SKY).map(|x| x as f32);
+        let faces = [BOX_COLOUR, BOT_COLOUR].map(|c| FACE_SHADE.map(|k| luma(shade(c, k))));
+        let sky = luma(SKY);
         CameraRenderer {
             cfg: cfg.clone(),
             cam: Pinhole::new(cfg),
@@ -385,17 +382,14 @@ impl CameraRenderer {
                 // The bracket turns about its centre, so the baseline turns with it.
                 let (sin, cos) = self.cfg.yaw.sin_cos();
                 let eyes = [half, -half].map(|side| car.to_world(Vec2::new(self.cfg.mount_x - side * sin, side * cos)));
-                self.render_floor_stereo(&view, eyes, left, right);
+                self.render_floor(&view, eyes, [&mut *left, &mut *right]);
                 self.render_objects(&view, eyes[0], objects, &mut [left]);
                 self.render_objects(&view, eyes[1], objects, &mut [right]);
             }
-            CameraKind::FrontRgb => {
-                let (r, gb) = out.split_at_mut(plane);
-                let (g, b) = gb.split_at_mut(plane);
+            CameraKind::Front => {
                 let eye = car.to_world(Vec2::new(self.cfg.mount_x, 0.0));
-                let mut planes = [r, g, b];
-                self.render_floor_rgb(&view, eye, &mut planes);
-                self.render_objects(&view, eye, objects, &mut planes);
+                self.render_floor(&view, [eye], [&mut *out]);
+                self.render_objects(&view, eye, objects, &mut [out]);
             }
         }
     }
@@ -415,19 +409,19 @@ impl CameraRenderer {
         offsets
     }
 
-    /// The floor (and sky) of both stereo cameras in one pass over the rays (the cameras'
-    /// rays are the same in the rig frame; only the offsets differ). `view` is the car's pose
-    /// turned by the rig's yaw, here and in the passes below.
-    fn render_floor_stereo(&self, view: &Pose, eyes: [Vec2; 2], left: &mut [u8], right: &mut [u8]) {
+    /// The floor (and sky) of `N` cameras at `eyes` (the stereo pair, or the front camera)
+    /// into `outs`, in one pass over the rays (the cameras' rays are the same in the rig
+    /// frame; only the offsets differ). `view` is the car's pose turned by the rig's yaw, here
+    /// and in the passes below.
+    fn render_floor<const N: usize>(&self, view: &Pose, eyes: [Vec2; N], mut outs: [&mut [u8]; N]) {
         let (s, c) = view.yaw.sin_cos();
         let (c, s) = (c as f32, s as f32);
-        let offsets = [self.tap_offsets(eyes[0]), self.tap_offsets(eyes[1])];
+        let offsets = eyes.map(|eye| self.tap_offsets(eye));
         let sky_len = self.rig.sky_rows * self.cfg.width;
-        let sky = to_byte(self.sky[0]);
-        left[..sky_len].fill(sky);
-        right[..sky_len].fill(sky);
-        let mut outs = [left, right];
-        let mut shade = [[0.0f32; CHUNK]; 2];
+        for out in outs.iter_mut() {
+            out[..sky_len].fill(self.sky);
+        }
+        let mut shade = [[0.0f32; CHUNK]; N];
         for run in &self.rig.runs {
             let lv = &self.texture.levels[run.level];
             let end = run.start + run.len;
@@ -456,40 +450,6 @@ impl CameraRenderer {
                         }
                     }
                 }
-            }
-        }
-    }
-
-    /// The floor (and sky) of the RGB camera at `eye`.
-    fn render_floor_rgb(&self, view: &Pose, eye: Vec2, planes: &mut [&mut [u8]; 3]) {
-        let (s, c) = view.yaw.sin_cos();
-        let (c, s) = (c as f32, s as f32);
-        let offsets = self.tap_offsets(eye);
-        let sky_len = self.rig.sky_rows * self.cfg.width;
-        for (plane, &value) in planes.iter_mut().zip(&self.sky) {
-            plane[..sky_len].fill(to_byte(value));
-        }
-        let [r, g, b] = planes;
-        for run in &self.rig.runs {
-            let range = run.start..run.start + run.len;
-            let lv = &self.texture.levels[run.level];
-            let o = offsets[run.level];
-            let tap = |x: f32, y: f32| lv.tap_rgb(o[0] + c * x - s * y, o[1] + s * x + c * y);
-            let pixels = r[range.clone()]
-                .iter_mut()
-                .zip(g[range.clone()].iter_mut())
-                .zip(b[range.clone()].iter_mut())
-                .zip(range);
-            for (((r, g), b), i) in pixels {
-                let t = self.rig.taps.each_ref().map(|v| v[i]);
-                let p = tap(t[0], t[1]);
-                let v = if run.two {
-                    let q = tap(t[2], t[3]);
-                    [0, 1, 2].map(|k| pair_to_byte(p[k], q[k]))
-                } else {
-                    p.map(to_byte)
-                };
-                (*r, *g, *b) = (v[0], v[1], v[2]);
             }
         }
     }
@@ -591,6 +551,10 @@ impl CameraRenderer {
         n
     }
 
+    /// Draws the objects seen by the camera at `eye` into its grey image (`planes`: one per
+    /// caller today). The const-generic array of planes is kept for speed, not generality:
+    /// the same pass over a plain `&mut [u8]` (with or without `#[inline]`) took the six-box
+    /// stereo frame from 175 to 245 µs in `benches/camera.rs`.
     fn render_objects<const C: usize>(
         &self,
         view: &Pose,
@@ -618,7 +582,7 @@ impl CameraRenderer {
         // index into `palette`). Padded by a chunk: the pass reads whole chunks.
         let mut depth = [0.0f32; MAX_WIDTH + CHUNK];
         let mut hit = [0u8; MAX_WIDTH + CHUNK];
-        let palette: [[u8; 3]; 6] = [0, 1, 2, 3, 4, 5].map(|k| self.faces[k / 3][k % 3]);
+        let palette: [u8; 6] = [0, 1, 2, 3, 4, 5].map(|k| self.faces[k / 3][k % 3]);
         for row in row_lo..row_hi {
             // Ray direction (forward, left, up) in the rig frame, optical component 1: the
             // forward and up parts depend on the row only, so the floor depth does too.
@@ -678,9 +642,9 @@ impl CameraRenderer {
             let base = row * w;
             for (col, h) in hit.iter_mut().enumerate().take(hi).skip(lo) {
                 if *h != 0 {
-                    let colour = &palette[(*h - 1) as usize % 6];
-                    for k in 0..C {
-                        planes[k][base + col] = colour[k];
+                    let grey = palette[(*h - 1) as usize % 6];
+                    for plane in planes.iter_mut() {
+                        plane[base + col] = grey;
                     }
                     *h = 0;
                 }

@@ -53,11 +53,13 @@ fn config_defaults_and_validation() {
     assert_eq!(cfg.validate(), Ok(()));
     assert_eq!(cfg.channels(), 2);
     assert_eq!(cfg.image_len(), 2 * 120 * 160);
-    let rgb = CameraConfig {
-        kind: CameraKind::FrontRgb,
+    // The front camera is one grey channel (what the simapp's network and the car see).
+    let front = CameraConfig {
+        kind: CameraKind::Front,
         ..CameraConfig::default()
     };
-    assert_eq!(rgb.image_len(), 3 * 120 * 160);
+    assert_eq!(front.channels(), 1);
+    assert_eq!(front.image_len(), 120 * 160);
     for bad in [
         CameraConfig {
             width: 0,
@@ -190,7 +192,7 @@ fn near_box_hides_far_one_and_covers_road() {
     assert_ne!(render(&r, &car, &[far]), empty);
     // Straight ahead, around the horizon row +20, the road gives way to the box colour.
     let (w, h) = (cfg.width, cfg.height);
-    let box_greys: Vec<u8> = r.faces[0].iter().map(|c| c[0]).collect();
+    let box_greys: Vec<u8> = r.faces[0].to_vec();
     let probe = |img: &[u8], plane: usize| img[plane * w * h + 50 * w + w / 2];
     for plane in 0..2 {
         assert!(!box_greys.contains(&probe(&empty, plane)));
@@ -265,17 +267,20 @@ fn mipmaps_keep_far_texture_steady() {
     }
 }
 
+/// The front camera is one channel: the luma of what it looks at (PIL `'L'` of the paint),
+/// at pixels found with an independent pinhole.
 #[test]
-fn rgb_road_is_grey_floor_is_not() {
+fn front_camera_is_one_luma_channel() {
     let t = wide();
     let cfg = CameraConfig {
-        kind: CameraKind::FrontRgb,
+        kind: CameraKind::Front,
         ..CameraConfig::default()
     };
     let r = CameraRenderer::new(&cfg, &t);
     let car = car_at(&t, 0.2);
     let img = render(&r, &car, &[]);
     let (w, h) = (cfg.width, cfg.height);
+    assert_eq!(img.len(), w * h);
     // Project a floor point (car frame, m) to its pixel with an independent pinhole.
     let f = (w as f64 / 2.0) / (cfg.hfov / 2.0).tan();
     let pixel = |ahead: f64, left: f64| -> usize {
@@ -288,18 +293,44 @@ fn rgb_road_is_grey_floor_is_not() {
         assert!(u >= 0.0 && u < w as f64 && v >= 0.0 && v < h as f64);
         v as usize * w + u as usize
     };
-    let rgb = |i: usize| [img[i], img[w * h + i], img[2 * w * h + i]];
-    // On the road between the centre line and the border line.
-    let road_at = car.to_world(Vec2::new(1.0, 0.25));
-    assert!(t.on_road(road_at));
-    let road = rgb(pixel(1.0, 0.25));
-    assert_eq!(road, ROAD, "{road:?}");
-    // Off the road, beyond the border.
-    let floor_at = car.to_world(Vec2::new(1.5, 0.8));
-    assert!(!t.on_road(floor_at));
-    let floor = rgb(pixel(1.5, 0.8));
-    assert!(floor[1] as i32 - floor[0] as i32 > 20, "{floor:?}");
-    assert_eq!(floor, FLOOR);
+    // On the road between the centre line and the border line: the asphalt's grey.
+    assert!(t.on_road(car.to_world(Vec2::new(1.0, 0.25))));
+    assert_eq!(img[pixel(1.0, 0.25)], luma(ROAD));
+    // Off the road, beyond the border: the carpet's grey (PIL 'L' of (120, 168, 96) = 145).
+    assert!(!t.on_road(car.to_world(Vec2::new(1.5, 0.8))));
+    assert_eq!(luma(FLOOR), 145);
+    assert_eq!(img[pixel(1.5, 0.8)], luma(FLOOR));
+    // Above the horizon: the sky's grey.
+    assert!(img[..w].iter().all(|&g| g == luma(SKY)));
+}
+
+/// The front camera sees exactly what a stereo eye at the rig's centre sees (a zero
+/// baseline puts both eyes there): the same floor, objects and greys, one channel.
+#[test]
+fn front_camera_is_a_centred_stereo_eye() {
+    let t = wide();
+    let centred = CameraConfig {
+        baseline: 0.0,
+        ..CameraConfig::default()
+    };
+    let front = CameraConfig {
+        kind: CameraKind::Front,
+        ..centred.clone()
+    };
+    let (stereo, front) = (CameraRenderer::new(&centred, &t), CameraRenderer::new(&front, &t));
+    let plane = centred.width * centred.height;
+    for s in [0.2, 6.0, 12.0] {
+        let car = car_at(&t, s);
+        let objects = [
+            object_at(ObjectKind::Box, &car, 1.2, 0.2, 0.3),
+            object_at(ObjectKind::BotCar, &car, 2.5, -0.3, -0.2),
+        ];
+        let pair = render(&stereo, &car, &objects);
+        let one = render(&front, &car, &objects);
+        assert_eq!(one.len(), plane);
+        assert!(one == pair[..plane], "s = {s}");
+        assert!(one == pair[plane..], "s = {s}");
+    }
 }
 
 #[test]
@@ -320,7 +351,7 @@ fn rendering_is_deterministic() {
 fn rig_yaw_is_a_turn_of_the_view() {
     let t = wide();
     let psi = 0.15;
-    for kind in [CameraKind::Stereo, CameraKind::FrontRgb] {
+    for kind in [CameraKind::Stereo, CameraKind::Front] {
         let straight = CameraConfig {
             kind,
             ..CameraConfig::default()
@@ -369,7 +400,7 @@ fn dump_raw() {
     };
     let t = wide();
     let mut all = Vec::new();
-    for kind in [CameraKind::Stereo, CameraKind::FrontRgb] {
+    for kind in [CameraKind::Stereo, CameraKind::Front] {
         let cfg = CameraConfig {
             kind,
             ..CameraConfig::default()
@@ -403,7 +434,7 @@ fn dump_raw() {
 fn dump_pngs() {
     let t = wide();
     let dir = std::env::temp_dir();
-    for kind in [CameraKind::Stereo, CameraKind::FrontRgb] {
+    for kind in [CameraKind::Stereo, CameraKind::Front] {
         let cfg = CameraConfig {
             kind,
             ..CameraConfig::default()
@@ -434,12 +465,7 @@ fn dump_pngs() {
                     }
                     (2 * w, png::ColorType::Grayscale, d)
                 }
-                CameraKind::FrontRgb => {
-                    let d = (0..w * h)
-                        .flat_map(|i| [img[i], img[w * h + i], img[2 * w * h + i]])
-                        .collect();
-                    (w, png::ColorType::Rgb, d)
-                }
+                CameraKind::Front => (w, png::ColorType::Grayscale, img.clone()),
             };
             let mut enc = png::Encoder::new(std::io::BufWriter::new(file), pw as u32, h as u32);
             enc.set_color(colour);

@@ -48,7 +48,7 @@ pub(super) const LEVELS: usize = 8;
 /// Level-0 texels are the average of SUPERSAMPLE² exact samples (anti-aliased edges).
 pub(super) const SUPERSAMPLE: usize = 3;
 
-/// A top-down mip pyramid of the track, in the output colour space, ready for bilinear taps.
+/// A top-down mip pyramid of the track in luma, ready for bilinear taps.
 pub(super) struct FloorTexture {
     /// World position of level 0's texel (0, 0) corner (before padding).
     pub(super) origin: Vec2,
@@ -57,8 +57,7 @@ pub(super) struct FloorTexture {
     pub(super) levels: [TexLevel; LEVELS],
 }
 
-/// One level of the pyramid as built (no padding): `C` = 1 luma byte per texel, or RGB with a
-/// stride of 4 bytes.
+/// One level of the pyramid as built (no padding): one luma byte per texel.
 pub(super) struct MipLevel {
     pub(super) width: usize,
     pub(super) height: usize,
@@ -69,9 +68,8 @@ pub(super) struct MipLevel {
 /// clamp (onto pure floor), not a branch.
 pub(super) const PAD: i32 = 2;
 
-/// One level, padded by [`PAD`] floor texels, as `u32` texels: for luma, texel (i, j) packs
-/// the 2×2 block (i, j), (i+1, j), (i, j+1), (i+1, j+1) in bytes 0..4, so a bilinear tap is
-/// one load; for RGB it holds R, G, B, 0 of texel (i, j) alone.
+/// One level, padded by [`PAD`] floor texels, as `u32` texels: texel (i, j) packs the 2×2
+/// block (i, j), (i+1, j), (i, j+1), (i+1, j+1) in bytes 0..4, so a bilinear tap is one load.
 pub(super) struct TexLevel {
     /// Padded width (the row stride in texels).
     pub(super) width: usize,
@@ -83,54 +81,28 @@ pub(super) struct TexLevel {
 }
 
 impl TexLevel {
-    pub(super) fn new(lv: &MipLevel, rgb: bool, outside: [u8; 3]) -> Self {
+    pub(super) fn new(lv: &MipLevel, outside: u8) -> Self {
         let pad = PAD as usize;
         let (w, h) = (lv.width + 2 * pad, lv.height + 2 * pad);
-        let stride = if rgb { 4 } else { 1 };
-        // The padded level, texel by texel (R, G, B, 0 or luma in byte 0).
-        let fill = u32::from_le_bytes([outside[0], outside[1], outside[2], 0]);
-        let mut texel = vec![fill; w * h];
+        // The padded level, texel by texel.
+        let mut texel = vec![outside; w * h];
         for j in 0..lv.height {
-            for i in 0..lv.width {
-                let t = (j * lv.width + i) * stride;
-                let mut b = [0u8; 4];
-                b[..stride.min(3)].copy_from_slice(&lv.data[t..t + stride.min(3)]);
-                texel[(j + pad) * w + i + pad] = u32::from_le_bytes(b);
+            let row = (j + pad) * w + pad;
+            texel[row..row + lv.width].copy_from_slice(&lv.data[j * lv.width..(j + 1) * lv.width]);
+        }
+        let mut quads = vec![0u32; w * h];
+        for j in 0..h - 1 {
+            for i in 0..w - 1 {
+                let at = |x: usize, y: usize| texel[y * w + x];
+                quads[j * w + i] = u32::from_le_bytes([at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1)]);
             }
         }
-        let texels = if rgb {
-            texel
-        } else {
-            let mut quads = vec![0u32; w * h];
-            for j in 0..h - 1 {
-                for i in 0..w - 1 {
-                    let at = |x: usize, y: usize| (texel[y * w + x] & 0xff) as u8;
-                    quads[j * w + i] = u32::from_le_bytes([at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1)]);
-                }
-            }
-            quads
-        };
         TexLevel {
             width: w,
-            texels,
+            texels: quads,
             max_i: (lv.width + pad - 2) as i32,
             max_j: (lv.height + pad - 2) as i32,
         }
-    }
-
-    /// The texel index of the 2×2 block of a bilinear tap at (`u`, `v`) (texel units of
-    /// this level, from unpadded texel (0, 0)'s centre) and the tap's weights.
-    #[inline(always)]
-    pub(super) fn locate(&self, u: f32, v: f32) -> (usize, f32, f32) {
-        // floor(u) without `f32::floor` (a libm call on baseline x86-64) or a saturating
-        // cast: round(u − 0.5) by the 1.5·2²³ trick. At exact ties it may give u − 1 with a
-        // weight of 1, the same value. Anything beyond 2²² (e.g. far away) gives some
-        // integer, which the clamp puts in the padding.
-        let (iu, iv) = (round_to_int(u - 0.5), round_to_int(v - 0.5));
-        let (fu, fv) = (u - iu as f32, v - iv as f32);
-        let i = (iu.max(-PAD).min(self.max_i) + PAD) as usize;
-        let j = (iv.max(-PAD).min(self.max_j) + PAD) as usize;
-        (j * self.width + i, fu, fv)
     }
 
     /// [`CHUNK`] luma taps at car-frame points (`x`, `y`) (texels of this level), rotated by
@@ -154,8 +126,11 @@ impl TexLevel {
         for k in 0..CHUNK {
             let u = o[0] + c * x[k] - s * y[k];
             let v = o[1] + s * x[k] + c * y[k];
-            // floor(u) as round(u − 0.5), clamped onto the padding (see `locate`); the
-            // clamp is on floats (minps/maxps) and the integers are then in range.
+            // floor(u) without `f32::floor` (a libm call on baseline x86-64) or a saturating
+            // cast: round(u − 0.5) by the 1.5·2²³ trick (at exact ties it may give u − 1 with
+            // a weight of 1, the same value), clamped onto the padding so anything far away
+            // reads floor. The clamp is on floats (minps/maxps); the integers are then in
+            // range.
             let (iu, iv) = (
                 round_to_int(clamp(u - 0.5, lo, hi_i)),
                 round_to_int(clamp(v - 0.5, lo, hi_j)),
@@ -172,20 +147,6 @@ impl TexLevel {
             let [a, b, c, d] = q[k].to_le_bytes().map(|x| x as f32);
             out[k] = bilinear(a, b, c, d, fu[k], fv[k]);
         }
-    }
-
-    /// An RGB tap.
-    #[inline(always)]
-    pub(super) fn tap_rgb(&self, u: f32, v: f32) -> [f32; 3] {
-        let (at, fu, fv) = self.locate(u, v);
-        let w = self.width;
-        let (p, q, r, s) = (
-            self.texels[at].to_le_bytes(),
-            self.texels[at + 1].to_le_bytes(),
-            self.texels[at + w].to_le_bytes(),
-            self.texels[at + w + 1].to_le_bytes(),
-        );
-        [0, 1, 2].map(|k| bilinear(p[k] as f32, q[k] as f32, r[k] as f32, s[k] as f32, fu, fv))
     }
 }
 
@@ -241,7 +202,7 @@ impl FloorTexture {
 
     /// The texture of `track` painted in `colours`, with level-0 texels of `texel` m (at
     /// least [`FloorTexture::texel_for`] of the track, or the texture exceeds its size cap).
-    pub(super) fn build(track: &Track, rgb: bool, colours: &FloorColours, texel: f64) -> Self {
+    pub(super) fn build(track: &Track, colours: &FloorColours, texel: f64) -> Self {
         let (lo, hi) = track.bounds();
         let lo = Vec2::new(lo.x - MARGIN, lo.y - MARGIN);
         // Level-0 sizes are a multiple of 2^(LEVELS-1) so every level halves exactly.
@@ -257,36 +218,22 @@ impl FloorTexture {
             h0 * SUPERSAMPLE,
         );
 
-        let palette: [Rgb; 4] = [colours.floor, colours.road, colours.border, colours.dash];
-        let stride = if rgb { 4 } else { 1 };
-        let colour = |class: u8| -> [u32; 3] {
-            let c = palette[class as usize];
-            if rgb {
-                [c[0] as u32, c[1] as u32, c[2] as u32]
-            } else {
-                [luma(c) as u32, 0, 0]
-            }
-        };
+        // The paint's luma (the grey every camera sees of it).
+        let palette: [u32; 4] = [colours.floor, colours.road, colours.border, colours.dash].map(|c| luma(c) as u32);
         // Level 0: box filter of the supersampled classes.
         let ws = w0 * SUPERSAMPLE;
         let n = (SUPERSAMPLE * SUPERSAMPLE) as u32;
-        let mut data = vec![0u8; w0 * h0 * stride];
+        let mut data = vec![0u8; w0 * h0];
         for j in 0..h0 {
             for i in 0..w0 {
-                let mut acc = [0u32; 3];
+                let mut acc = 0u32;
                 for sj in 0..SUPERSAMPLE {
                     let row = (j * SUPERSAMPLE + sj) * ws + i * SUPERSAMPLE;
                     for &class in &classes[row..row + SUPERSAMPLE] {
-                        let c = colour(class);
-                        acc[0] += c[0];
-                        acc[1] += c[1];
-                        acc[2] += c[2];
+                        acc += palette[class as usize];
                     }
                 }
-                let t = (j * w0 + i) * stride;
-                for (k, a) in acc.iter().enumerate().take(stride.min(3)) {
-                    data[t + k] = ((a + n / 2) / n) as u8;
-                }
+                data[j * w0 + i] = ((acc + n / 2) / n) as u8;
             }
         }
         let mut levels = vec![MipLevel {
@@ -297,15 +244,12 @@ impl FloorTexture {
         for _ in 1..LEVELS {
             let prev = &levels[levels.len() - 1];
             let (w, h) = (prev.width / 2, prev.height / 2);
-            let mut data = vec![0u8; w * h * stride];
+            let mut data = vec![0u8; w * h];
             for j in 0..h {
                 for i in 0..w {
-                    for k in 0..stride {
-                        let at = |x: usize, y: usize| prev.data[(y * prev.width + x) * stride + k] as u32;
-                        let sum =
-                            at(2 * i, 2 * j) + at(2 * i + 1, 2 * j) + at(2 * i, 2 * j + 1) + at(2 * i + 1, 2 * j + 1);
-                        data[(j * w + i) * stride + k] = ((sum + 2) / 4) as u8;
-                    }
+                    let at = |x: usize, y: usize| prev.data[y * prev.width + x] as u32;
+                    let sum = at(2 * i, 2 * j) + at(2 * i + 1, 2 * j) + at(2 * i, 2 * j + 1) + at(2 * i + 1, 2 * j + 1);
+                    data[j * w + i] = ((sum + 2) / 4) as u8;
                 }
             }
             levels.push(MipLevel {
@@ -314,8 +258,8 @@ impl FloorTexture {
                 data,
             });
         }
-        let out = colour(CLASS_FLOOR).map(|x| x as u8);
-        let levels: Vec<TexLevel> = levels.iter().map(|lv| TexLevel::new(lv, rgb, out)).collect();
+        let outside = palette[CLASS_FLOOR as usize] as u8;
+        let levels: Vec<TexLevel> = levels.iter().map(|lv| TexLevel::new(lv, outside)).collect();
         let Ok(levels) = <[TexLevel; LEVELS]>::try_from(levels) else {
             unreachable!("the loop above builds exactly LEVELS levels")
         };

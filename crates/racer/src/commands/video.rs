@@ -483,10 +483,10 @@ mod tests {
     }
 
     #[test]
-    fn rgb_camera_lidar_only_and_bots() {
+    fn front_camera_lidar_only_and_bots() {
         for (name, toml, race, camera_rows) in [
             (
-                "rgb",
+                "front",
                 "sensor = [\"FRONT_FACING_CAMERA\"]\n[camera]\nwidth = 60\nheight = 40\n",
                 RaceType::HeadToBot,
                 80,

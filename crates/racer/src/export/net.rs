@@ -3,13 +3,13 @@
 //! (`tf`, `onnx`) write this, so the two files compute the same function.
 //!
 //! The network is racer-rl's `Policy` (see `racer_rl::policy`): per camera, one CNN per
-//! stereo eye (or one for the RGB camera), a fuse conv, a projection; a 1-D CNN and a
+//! stereo eye (or one for the front camera's grey image), a fuse conv, a projection; a 1-D CNN and a
 //! projection for LiDAR; the latents concatenated; the actor head (tanh hidden layers, a
 //! linear output). The critic is not exported: the car only acts.
 
 use anyhow::{anyhow, bail, Context};
 use racer_rl::checkpoint::CheckpointMeta;
-use racer_rl::policy::ConvSpec;
+use racer_rl::policy::{ConvSpec, FRONT_CAMERA_CHANNELS};
 use racer_sim::vector::{ActionSpec, ObsDtype};
 use std::path::Path;
 
@@ -37,12 +37,12 @@ pub struct Dense {
 /// One camera's branch.
 #[derive(Debug, Clone)]
 pub struct Camera {
-    /// `STEREO_CAMERAS` (two greyscale eyes) or `FRONT_FACING_CAMERA` (RGB).
+    /// `STEREO_CAMERAS` (two greyscale eyes) or `FRONT_FACING_CAMERA` (one greyscale image).
     pub sensor: String,
     pub channels: usize,
     pub height: usize,
     pub width: usize,
-    /// Per stereo eye (`left`, `right`), or the one RGB CNN: `[conv1, conv2]`.
+    /// Per stereo eye (`left`, `right`), or the front camera's one CNN (`grey`): `[conv1, conv2]`.
     pub eyes: Vec<[Conv; 2]>,
     pub fuse: Conv,
     pub proj: Dense,
@@ -171,16 +171,28 @@ impl PolicyNet {
                             part.shape
                         );
                     };
-                    if c != if stereo { 2 } else { 3 } {
+                    let want = if stereo { 2 } else { FRONT_CAMERA_CHANNELS };
+                    if c != want {
                         bail!(
-                            "{}: `{name}` has {c} channels; expected {}",
+                            "{}: `{name}` has shape {:?} ({c} channels); expected [{want}, height, width]{}",
                             json.display(),
-                            if stereo { 2 } else { 3 }
+                            part.shape,
+                            if stereo {
+                                ""
+                            } else {
+                                // The car feeds a front-camera model one grey channel (see
+                                // racer_rl::policy::FRONT_CAMERA_CHANNELS); racer used to
+                                // train on RGB, and such a model would not run there.
+                                ": the car feeds FRONT_FACING_CAMERA as one grey channel; a model \
+                                 trained on racer's former 3-channel RGB front camera cannot run on \
+                                 it (retrain it)"
+                            }
                         );
                     }
                     let base = if stereo { "encoder.stereo" } else { "encoder.front" };
-                    let eye_names: &[&str] = if stereo { &["left", "right"] } else { &["rgb"] };
-                    let eye_in = if stereo { 1 } else { 3 };
+                    let eye_names: &[&str] = if stereo { &["left", "right"] } else { &["grey"] };
+                    // Each eye (and the front camera) is one grey channel per frame.
+                    let eye_in = 1;
                     let mut eyes = Vec::new();
                     for e in eye_names {
                         eyes.push([
@@ -287,5 +299,45 @@ impl PolicyNet {
             v.push((l.sensor.as_str(), vec![1, l.beams]));
         }
         v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use racer_rl::{DeviceChoice, Trainer, TrainerConfig};
+    use racer_sim::vector::ObsSpec;
+
+    fn front(channels: usize) -> ObsSpec {
+        ObsSpec::new(&[("FRONT_FACING_CAMERA", ObsDtype::U8, vec![channels, 40, 60], 0.0, 255.0)])
+    }
+
+    /// A front-camera checkpoint exports with the car's one grey channel as its input (NHWC,
+    /// `[1, H, W, 1]`), and one of racer's former RGB front camera is refused, naming why.
+    #[test]
+    fn front_camera_exports_one_grey_channel() {
+        let dir = std::env::temp_dir().join(format!("racer-export-front-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cfg = TrainerConfig {
+            device: DeviceChoice::Cpu,
+            ..TrainerConfig::default()
+        };
+        let t = Trainer::new(cfg, &front(1), &ActionSpec::Discrete { n: 3 }).unwrap();
+        let json = t.save_checkpoint(&dir, "ckpt", None).unwrap();
+        let (net, _) = PolicyNet::load(&json).unwrap();
+        assert_eq!(net.inputs(), vec![("FRONT_FACING_CAMERA", vec![1, 40, 60, 1])]);
+        let cam = &net.cameras[0];
+        assert_eq!((cam.channels, cam.eyes.len(), cam.eyes[0][0].in_ch), (1, 1, 1));
+
+        let mut meta = racer_rl::checkpoint::read_meta(&json).unwrap();
+        meta.observation_spec = front(3);
+        let old = dir.join("old.json");
+        std::fs::write(&old, serde_json::to_string(&meta).unwrap()).unwrap();
+        let e = PolicyNet::load(&old).unwrap_err().to_string();
+        assert!(
+            e.contains("old.json") && e.contains("[3, 40, 60]") && e.contains("former 3-channel RGB"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(dir);
     }
 }
