@@ -1,22 +1,31 @@
-//! A racing line for a track: Rémi Coulom's K1999 minimum-curvature smoothing, then the
-//! fastest speed profile along it under grip and acceleration limits.
+//! A racing line for a track: the minimum-curvature line (in the spirit of Rémi Coulom's
+//! K1999), then the fastest speed profile along it under grip and acceleration limits.
 //!
 //! **The line.** The road is cut into cross-sections every [`RacingLineOptions::spacing`]
 //! metres of centreline, each the segment between the inner and outer border points of the
 //! track file's rows (interpolated between rows, so both ends lie on the border polylines).
-//! A point of the line is one position on each section. K1999 (Coulom, "Reinforcement
-//! learning using neural networks, with applications to motor control", 2002, appendix; the
-//! TORCS robot `K1999.cpp`) moves every point along its section so that the curvature there
-//! is the distance-weighted mean of its neighbours' curvatures, i.e. curvature varies
-//! linearly along the line; points that would leave the road stop at the margin. It works
-//! on every 2^k-th point first (k from coarse to 0, 100·√step sweeps per level), filling in
-//! the points between with linearly interpolated curvature, so the large-scale shape settles
-//! before the fine one. The result is a smooth line of lower curvature than the centreline
-//! that crosses the road between corners. The coarse levels (chords of up to 3 m on roads a
-//! metre wide) and K1999's single Newton step, which falls a little short of its target
-//! curvature, pull it towards the inside of long corners: on DeepRacer's tight tracks that
-//! is also the quicker choice, since the corner speed √(a·r) falls only with the square root
-//! of the radius while the inside is much shorter.
+//! A point of the line is one position (its lane α_i) on each section, within the part of
+//! the section that keeps the margin. The line minimises Σ κ_i², κ_i the Menger curvature of
+//! point i and its two neighbours (the circle through them), over those box constraints: the
+//! "minimum curvature" formulation of Braghin et al. (2008) and TUM's
+//! global_racetrajectory_optimization, and the line K1999 (Coulom's 2002 thesis; the TORCS
+//! robot `K1999.cpp`) approximates by curvature smoothing. On a closed loop it swings wide
+//! before a corner, clips the apex and runs out wide again; on a ring it is the outermost
+//! circle. Two deterministic, dependency-free solvers run in turn:
+//!
+//! 1. projected Gauss–Seidel with over-relaxation, coarse to fine (every 16th section, then
+//!    every 8th, …, then all; each level starts from the coarser one's lanes, interpolated),
+//!    which settles the line's short-wavelength shape quickly (`min_curvature`);
+//! 2. projected Gauss–Newton (Bertsekas' projected Newton method with the Gauss–Newton
+//!    Hessian 2JᵀJ, re-linearised every iteration, a cyclic pentadiagonal system solved in
+//!    O(n)), which settles the long wavelengths Gauss–Seidel is slow on, until an iteration
+//!    moves no point by more than [`NEWTON_MOVE`] (a nanometre; 40–50 iterations on the
+//!    project's tracks) (`polish`).
+//!
+//! The minimum-curvature line is not the minimum-time line: it is longer than a line that
+//! cuts the inside. On DeepRacer's tight tracks, where the corner speed √(a·r) grows only
+//! with the square root of the radius, the inside-hugging line K1999's smoothing gave before
+//! was the quicker lap of the two (docs/racing_line.md gives both).
 //!
 //! **The margin.** Every point stays at least [`RacingLineOptions::margin`] from both border
 //! polylines, measured as the true distance to the border (the sections are not always at
@@ -30,7 +39,7 @@
 //! (the slowest point's speed can only be the curvature limit, so one lap settles it). The
 //! lap time is `Σ 2·ds / (v_i + v_{i+1})` (constant acceleration on each piece).
 //!
-//! Everything is deterministic: fixed sweep orders, no randomness, no threads.
+//! Everything is deterministic: fixed sweep and iteration orders, no randomness, no threads.
 
 use super::Track;
 use crate::car::dynamic::GRAVITY;
@@ -41,8 +50,8 @@ use crate::geometry::Vec2;
 /// yaw relative to the line and for steering that does not follow the line exactly.
 pub const SAFETY_MARGIN: f64 = 0.05;
 
-/// Fewest cross-sections a line has, however short the track or coarse the spacing: K1999
-/// needs a handful of points per level and the speed profile needs some resolution.
+/// Fewest cross-sections a line has, however short the track or coarse the spacing: the
+/// coarse-to-fine descent needs a handful of points per level and the speed profile needs some resolution.
 pub const MIN_SECTIONS: usize = 32;
 
 /// Most cross-sections: 20 000 at the default 5 cm is a 1 km track, far beyond any
@@ -213,12 +222,14 @@ impl Section {
 }
 
 impl RacingLine {
-    /// The K1999 line of `track` (in its driving direction) with its speed profile.
+    /// The minimum-curvature line of `track` (in its driving direction) with its speed
+    /// profile.
     pub fn compute(track: &Track, opts: &RacingLineOptions) -> Result<RacingLine, RacingLineError> {
         opts.validate()?;
         let (sections, centre_t) = sections(track, opts)?;
         let mut lane = centre_t;
-        k1999(&sections, &mut lane);
+        min_curvature(&sections, &mut lane);
+        polish(&sections, &mut lane);
         let pts: Vec<Vec2> = sections.iter().zip(&lane).map(|(s, &t)| s.at(t)).collect();
         Ok(Self::from_points(track, pts, opts))
     }
@@ -309,7 +320,8 @@ fn section_count(track: &Track, opts: &RacingLineOptions) -> usize {
 }
 
 /// The road's cross-sections, evenly spaced along the centreline from its start, with each
-/// one's feasible lane range, and the lane of the centreline on each (where K1999 starts).
+/// one's feasible lane range, and the lane of the centreline on each (where the descent
+/// starts).
 fn sections(track: &Track, opts: &RacingLineOptions) -> Result<(Vec<Section>, Vec<f64>), RacingLineError> {
     let n = section_count(track, opts);
     let (c, inner, outer) = (track.center(), track.inner_border(), track.outer_border());
@@ -406,87 +418,277 @@ pub fn menger(a: Vec2, b: Vec2, c: Vec2) -> f64 {
     2.0 * (b - a).cross(c - a) / d
 }
 
-/// K1999: sweeps of curvature smoothing over every `step`-th section, step halving from
-/// coarse to 1, each level followed by filling in the sections between (Coulom's `Smooth`
-/// and `Interpolate`). `lane[i]` is section i's lane, kept in `[lo, hi]`.
-fn k1999(sections: &[Section], lane: &mut [f64]) {
+/// The lateral step of the numerical derivatives in `min_curvature`, metres.
+const DERIV_STEP: f64 = 1e-5;
+
+/// `min_curvature` stops the finest level when no point moved more than this in a sweep,
+/// metres.
+const CONVERGED_MOVE: f64 = 1e-5;
+
+/// The same for the coarser levels, which only give the finest one its start, metres.
+const COARSE_MOVE: f64 = 1e-4;
+
+/// Over-relaxation of each point's Newton step (successive over-relaxation: 1 is plain
+/// Gauss–Seidel; between 1 and 2 the 1-D quadratic still decreases, and the slow,
+/// long-wavelength part of the error settles in several times fewer sweeps).
+const OMEGA: f64 = 1.6;
+
+/// Most Gauss–Seidel sweeps `min_curvature` makes on one level: a bound that the tracks'
+/// levels stay below (they take up to a few thousand cheap sweeps at the coarse levels), so
+/// that a pathological road cannot make the command hang.
+const MAX_SWEEPS: usize = 20_000;
+
+/// The objective: Σ κ_i² over the closed polyline `pts`, κ_i the Menger curvature of point i
+/// and its two neighbours, 1/m².
+fn curvature_cost(pts: &[Vec2]) -> f64 {
+    let n = pts.len();
+    (0..n)
+        .map(|i| menger(pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]).powi(2))
+        .sum()
+}
+
+/// The minimum-curvature line: the lanes `lane[i] ∈ [lo_i, hi_i]` that minimise Σ κ_i²
+/// (Menger curvature of each point and its neighbours), by projected Gauss–Seidel with
+/// over-relaxation, coarse to fine. On each level (every `step`-th section, step halving
+/// from 16 down to 1) every point in turn, its neighbours held, moves along its section by
+/// [`OMEGA`] times the Newton step on the three curvature terms it appears in (central
+/// differences of [`DERIV_STEP`]), clamped to the section's feasible range and halved until
+/// those terms decrease. Sweeps repeat until no point moves more than [`COARSE_MOVE`]
+/// ([`CONVERGED_MOVE`] on the finest level) in a sweep, or [`MAX_SWEEPS`]; the points between
+/// a level's points then start from lanes interpolated between them. `lane` holds the start
+/// and receives the result.
+fn min_curvature(sections: &[Section], lane: &mut [f64]) {
     let n = sections.len();
     let mut pts: Vec<Vec2> = sections.iter().zip(lane.iter()).map(|(s, &t)| s.at(t)).collect();
-    // At least 8 coarse points at the first level; Coulom starts at 64 with 3 m sections.
-    let mut step = 64usize;
-    while step > 1 && n / step < 8 {
+    let width: Vec<f64> = sections.iter().map(|s| s.inner.dist(s.outer).max(1e-9)).collect();
+    // The coarsest level has at least 16 points and chords of at most 16 sections.
+    let mut step = 16usize;
+    while step > 1 && n / step < 16 {
         step /= 2;
     }
     loop {
-        // Coarse points: 0, step, … up to the last one at least `step` before n.
         let coarse: Vec<usize> = (0..=(n - step) / step).map(|k| k * step).collect();
         let m = coarse.len();
-        let sweeps = (100.0 * (step as f64).sqrt()) as usize;
-        for _ in 0..sweeps {
+        for _ in 0..MAX_SWEEPS {
+            let mut moved: f64 = 0.0;
             for k in 0..m {
                 let at = |d: isize| coarse[(k as isize + d).rem_euclid(m as isize) as usize];
                 let (pp, p, i, nx, nn) = (at(-2), at(-1), coarse[k], at(1), at(2));
-                let ri0 = menger(pts[pp], pts[p], pts[i]);
-                let ri1 = menger(pts[i], pts[nx], pts[nn]);
-                let l_prev = pts[i].dist(pts[p]);
-                let l_next = pts[i].dist(pts[nx]);
-                let target = if l_prev + l_next > 0.0 {
-                    (l_next * ri0 + l_prev * ri1) / (l_next + l_prev)
-                } else {
-                    0.0
+                let s = &sections[i];
+                let (a, b, c, d) = (pts[pp], pts[p], pts[nx], pts[nn]);
+                // The three terms that depend on point i, as a function of its lane.
+                let cost = |t: f64| {
+                    let q = s.at(t);
+                    menger(a, b, q).powi(2) + menger(b, q, c).powi(2) + menger(q, c, d).powi(2)
                 };
-                adjust(sections, lane, &mut pts, p, i, nx, target);
-            }
-        }
-        if step > 1 {
-            // Fill in between consecutive coarse points (the last pair wraps to 0) with
-            // curvature interpolated linearly between the two ends' curvatures.
-            for k in 0..m {
-                let (a, b) = (coarse[k], coarse[(k + 1) % m]);
-                let prev = coarse[(k + m - 1) % m];
-                let next = coarse[(k + 2) % m];
-                let ra = menger(pts[prev], pts[a], pts[b]);
-                let rb = menger(pts[a], pts[b], pts[next]);
-                let span = if b > a { b - a } else { b + n - a };
-                for d in 1..span {
-                    let x = d as f64 / span as f64;
-                    adjust(sections, lane, &mut pts, a, (a + d) % n, b, x * rb + (1.0 - x) * ra);
+                let t0 = lane[i];
+                let h = DERIV_STEP / width[i];
+                let (f0, fp, fm) = (cost(t0), cost(t0 + h), cost(t0 - h));
+                let g = (fp - fm) / (2.0 * h);
+                let curv = (fp - 2.0 * f0 + fm) / (h * h);
+                let mut dt = if curv > 0.0 { -OMEGA * g / curv } else { -g.signum() };
+                let mut t = t0;
+                for _ in 0..30 {
+                    let cand = (t0 + dt).clamp(s.lo, s.hi);
+                    if cost(cand) < f0 {
+                        t = cand;
+                        break;
+                    }
+                    dt *= 0.5;
                 }
+                if t != t0 {
+                    moved = moved.max((t - t0).abs() * width[i]);
+                    lane[i] = t;
+                    pts[i] = s.at(t);
+                }
+            }
+            let tol = if step == 1 { CONVERGED_MOVE } else { COARSE_MOVE };
+            if moved < tol {
+                break;
             }
         }
         if step == 1 {
             break;
         }
+        // Points between consecutive coarse points (the last pair wraps to 0) start on the
+        // straight line between them, in lane terms.
+        for k in 0..m {
+            let (a, b) = (coarse[k], coarse[(k + 1) % m]);
+            let span = if b > a { b - a } else { b + n - a };
+            for d in 1..span {
+                let x = d as f64 / span as f64;
+                let i = (a + d) % n;
+                let s = &sections[i];
+                lane[i] = ((1.0 - x) * lane[a] + x * lane[b]).clamp(s.lo, s.hi);
+                pts[i] = s.at(lane[i]);
+            }
+        }
         step /= 2;
     }
 }
 
-/// Coulom's `AdjustRadius`: puts section i's point on the chord from `prev` to `next`, then
-/// moves it along the section by one Newton step (curvature is nearly linear in the lane
-/// near the chord, where it is zero) towards where the curvature prev → i → next is
-/// `target`, and clamps it to the feasible lane range. The step falls a little short (see
-/// the ring test), which draws the line towards the inside of long corners.
-fn adjust(sections: &[Section], lane: &mut [f64], pts: &mut [Vec2], prev: usize, i: usize, next: usize, target: f64) {
-    let s = &sections[i];
-    let (p, q) = (pts[prev], pts[next]);
-    let d = q - p;
-    let w = s.outer - s.inner;
-    let denom = d.cross(w);
-    let mut t = lane[i];
-    if denom.abs() > 1e-12 {
-        // Where the section crosses the chord; beyond the road only a little, as in K1999.
-        t = (-d.cross(s.inner - p) / denom).clamp(-0.2, 1.2);
-        // One Newton step from the chord, as K1999 does: curvature is zero there and
-        // nearly linear in the lane near it.
-        const D_LANE: f64 = 1e-4;
-        let dk = menger(p, s.at(t + D_LANE), q) - menger(p, s.at(t), q);
-        if dk.abs() > 1e-9 {
-            t += D_LANE / dk * (target - menger(p, s.at(t), q));
+/// Most projected Gauss–Newton iterations of `polish`; the tracks need a few dozen.
+const MAX_NEWTON: usize = 200;
+
+/// `polish` stops when an iteration moves no point more than this, metres.
+const NEWTON_MOVE: f64 = 1e-9;
+
+/// Finishes `min_curvature`'s descent with projected Gauss–Newton (Bertsekas' projected
+/// Newton method with the Gauss–Newton Hessian): linearise every κ_i in the three lanes it
+/// depends on (central differences), hold the points at a bound whose gradient pushes them
+/// out, solve `2JᵀJ d = −∇Σκ²` for the others (a cyclic pentadiagonal system, by an
+/// envelope Cholesky factorisation in O(n)), and step along `d`, projected onto the boxes
+/// and halved until Σκ² decreases. Gauss–Seidel is quick on short wavelengths and slow on
+/// the long ones, where this is exact, so the pair converges in well under a second.
+fn polish(sections: &[Section], lane: &mut [f64]) {
+    let n = sections.len();
+    let width: Vec<f64> = sections.iter().map(|s| s.inner.dist(s.outer).max(1e-9)).collect();
+    let at = |i: usize, d: isize| (i as isize + d).rem_euclid(n as isize) as usize;
+    let place = |lane: &[f64]| -> Vec<Vec2> { sections.iter().zip(lane).map(|(s, &t)| s.at(t)).collect() };
+    let mut pts = place(lane);
+    let mut cost = curvature_cost(&pts);
+    for _ in 0..MAX_NEWTON {
+        // jac[i][c]: ∂κ_i / ∂lane[i + c − 1].
+        let kappa: Vec<f64> = (0..n).map(|i| menger(pts[at(i, -1)], pts[i], pts[at(i, 1)])).collect();
+        let jac: Vec<[f64; 3]> = (0..n)
+            .map(|i| {
+                let mut row = [0.0; 3];
+                for (c, r) in row.iter_mut().enumerate() {
+                    let j = at(i, c as isize - 1);
+                    let h = DERIV_STEP / width[j];
+                    let mut tri = [pts[at(i, -1)], pts[i], pts[at(i, 1)]];
+                    tri[c] = sections[j].at(lane[j] + h);
+                    let up = menger(tri[0], tri[1], tri[2]);
+                    tri[c] = sections[j].at(lane[j] - h);
+                    *r = (up - menger(tri[0], tri[1], tri[2])) / (2.0 * h);
+                }
+                row
+            })
+            .collect();
+        // ∂κ_i/∂lane[j] is jac[i][j − i + 1]; lane j appears in κ_{j−1}, κ_j, κ_{j+1}.
+        let d_of = |i: usize, j: usize| {
+            let c = (j + n + 1 - i) % n;
+            if c < 3 {
+                jac[i][c]
+            } else {
+                0.0
+            }
+        };
+        let grad: Vec<f64> = (0..n)
+            .map(|j| (-1..=1).map(|e| 2.0 * kappa[at(j, e)] * d_of(at(j, e), j)).sum())
+            .collect();
+        let fixed: Vec<bool> = (0..n)
+            .map(|j| {
+                let s = &sections[j];
+                ((lane[j] - s.lo) * width[j] < 1e-6 && grad[j] > 0.0)
+                    || ((s.hi - lane[j]) * width[j] < 1e-6 && grad[j] < 0.0)
+            })
+            .collect();
+        // band[j][e] = H[j][j + e], e = 0..=2, H = 2JᵀJ over the free lanes.
+        let band: Vec<[f64; 3]> = (0..n)
+            .map(|j| {
+                let mut row = [0.0; 3];
+                for (e, r) in row.iter_mut().enumerate() {
+                    let k = at(j, e as isize);
+                    if fixed[j] || fixed[k] {
+                        *r = if e == 0 { 1.0 } else { 0.0 };
+                        continue;
+                    }
+                    // κ_i that depend on both j and k: i from k − 1 to j + 1.
+                    *r = (e as isize - 1..=1)
+                        .map(|o| {
+                            let i = at(j, o);
+                            2.0 * d_of(i, j) * d_of(i, k)
+                        })
+                        .sum();
+                    if e == 0 {
+                        *r += 1e-12;
+                    }
+                }
+                row
+            })
+            .collect();
+        let rhs: Vec<f64> = (0..n).map(|j| if fixed[j] { 0.0 } else { -grad[j] }).collect();
+        let Some(step) = solve_cyclic_penta(&band, &rhs) else {
+            break;
+        };
+        let mut scale = 1.0;
+        let mut accepted = None;
+        for _ in 0..40 {
+            let cand: Vec<f64> = (0..n)
+                .map(|j| (lane[j] + scale * step[j]).clamp(sections[j].lo, sections[j].hi))
+                .collect();
+            let cand_pts = place(&cand);
+            let c = curvature_cost(&cand_pts);
+            if c < cost {
+                accepted = Some((cand, cand_pts, c));
+                break;
+            }
+            scale *= 0.5;
+        }
+        let Some((cand, cand_pts, c)) = accepted else {
+            break;
+        };
+        let moved = (0..n).map(|j| (cand[j] - lane[j]).abs() * width[j]).fold(0.0, f64::max);
+        lane.copy_from_slice(&cand);
+        pts = cand_pts;
+        cost = c;
+        if moved < NEWTON_MOVE {
+            break;
         }
     }
-    let t = t.clamp(s.lo, s.hi);
-    lane[i] = t;
-    pts[i] = s.at(t);
+}
+
+/// Solves `H x = b` for a symmetric positive definite cyclic pentadiagonal `H` given as
+/// `band[j][e] = H[j][(j + e) mod n]`, e = 0..=2, by Cholesky factorisation in envelope
+/// form: rows hold their entries from the first non-zero column, which is two before the
+/// diagonal except in the last two rows (they reach column 0 through the wrap), so the
+/// factor has no fill outside that envelope. `None` if `H` is not positive definite.
+fn solve_cyclic_penta(band: &[[f64; 3]], b: &[f64]) -> Option<Vec<f64>> {
+    let n = band.len();
+    let first = |i: usize| if i + 2 >= n { 0 } else { i.saturating_sub(2) };
+    let entry = |i: usize, j: usize| {
+        // H[i][j] for j ≤ i.
+        let d = i - j;
+        if d <= 2 {
+            band[j][d]
+        } else if n - d <= 2 {
+            band[i][n - d]
+        } else {
+            0.0
+        }
+    };
+    let mut l: Vec<Vec<f64>> = (0..n).map(|i| vec![0.0; i - first(i) + 1]).collect();
+    for i in 0..n {
+        for j in first(i)..=i {
+            let mut sum = entry(i, j);
+            for k in first(i).max(first(j))..j {
+                sum -= l[i][k - first(i)] * l[j][k - first(j)];
+            }
+            if j == i {
+                if sum.is_nan() || sum <= 0.0 {
+                    return None;
+                }
+                l[i][i - first(i)] = sum.sqrt();
+            } else {
+                l[i][j - first(i)] = sum / l[j][j - first(j)];
+            }
+        }
+    }
+    let mut y = b.to_vec();
+    for i in 0..n {
+        for k in first(i)..i {
+            y[i] -= l[i][k - first(i)] * y[k];
+        }
+        y[i] /= l[i][i - first(i)];
+    }
+    for i in (0..n).rev() {
+        y[i] /= l[i][i - first(i)];
+        for k in first(i)..i {
+            y[k] -= l[i][k - first(i)] * y[i];
+        }
+    }
+    Some(y)
 }
 
 /// The fastest speeds at points with curvature `curvature` and spacing `ds` (`ds[i]` from
@@ -524,8 +726,108 @@ pub fn speed_profile(curvature: &[f64], ds: &[f64], opts: &RacingLineOptions) ->
     (v, lap)
 }
 
+/// Coulom's K1999 smoothing, the line this module computed before the minimum-curvature
+/// optimisation: kept for the tests to compare with.
+#[cfg(test)]
+mod k1999 {
+    use super::{menger, Section};
+    use crate::geometry::Vec2;
+
+    /// K1999: sweeps of curvature smoothing over every `step`-th section, step halving from
+    /// coarse to 1, each level followed by filling in the sections between (Coulom's `Smooth`
+    /// and `Interpolate`). `lane[i]` is section i's lane, kept in `[lo, hi]`.
+    pub(super) fn k1999(sections: &[Section], lane: &mut [f64]) {
+        let n = sections.len();
+        let mut pts: Vec<Vec2> = sections.iter().zip(lane.iter()).map(|(s, &t)| s.at(t)).collect();
+        // At least 8 coarse points at the first level; Coulom starts at 64 with 3 m sections.
+        let mut step = 64usize;
+        while step > 1 && n / step < 8 {
+            step /= 2;
+        }
+        loop {
+            // Coarse points: 0, step, … up to the last one at least `step` before n.
+            let coarse: Vec<usize> = (0..=(n - step) / step).map(|k| k * step).collect();
+            let m = coarse.len();
+            let sweeps = (100.0 * (step as f64).sqrt()) as usize;
+            for _ in 0..sweeps {
+                for k in 0..m {
+                    let at = |d: isize| coarse[(k as isize + d).rem_euclid(m as isize) as usize];
+                    let (pp, p, i, nx, nn) = (at(-2), at(-1), coarse[k], at(1), at(2));
+                    let ri0 = menger(pts[pp], pts[p], pts[i]);
+                    let ri1 = menger(pts[i], pts[nx], pts[nn]);
+                    let l_prev = pts[i].dist(pts[p]);
+                    let l_next = pts[i].dist(pts[nx]);
+                    let target = if l_prev + l_next > 0.0 {
+                        (l_next * ri0 + l_prev * ri1) / (l_next + l_prev)
+                    } else {
+                        0.0
+                    };
+                    adjust(sections, lane, &mut pts, p, i, nx, target);
+                }
+            }
+            if step > 1 {
+                // Fill in between consecutive coarse points (the last pair wraps to 0) with
+                // curvature interpolated linearly between the two ends' curvatures.
+                for k in 0..m {
+                    let (a, b) = (coarse[k], coarse[(k + 1) % m]);
+                    let prev = coarse[(k + m - 1) % m];
+                    let next = coarse[(k + 2) % m];
+                    let ra = menger(pts[prev], pts[a], pts[b]);
+                    let rb = menger(pts[a], pts[b], pts[next]);
+                    let span = if b > a { b - a } else { b + n - a };
+                    for d in 1..span {
+                        let x = d as f64 / span as f64;
+                        adjust(sections, lane, &mut pts, a, (a + d) % n, b, x * rb + (1.0 - x) * ra);
+                    }
+                }
+            }
+            if step == 1 {
+                break;
+            }
+            step /= 2;
+        }
+    }
+
+    /// Coulom's `AdjustRadius`: puts section i's point on the chord from `prev` to `next`, then
+    /// moves it along the section by one Newton step (curvature is nearly linear in the lane
+    /// near the chord, where it is zero) towards where the curvature prev → i → next is
+    /// `target`, and clamps it to the feasible lane range. The step falls a little short (see
+    /// the ring test), which draws the line towards the inside of long corners.
+    pub(super) fn adjust(
+        sections: &[Section],
+        lane: &mut [f64],
+        pts: &mut [Vec2],
+        prev: usize,
+        i: usize,
+        next: usize,
+        target: f64,
+    ) {
+        let s = &sections[i];
+        let (p, q) = (pts[prev], pts[next]);
+        let d = q - p;
+        let w = s.outer - s.inner;
+        let denom = d.cross(w);
+        let mut t = lane[i];
+        if denom.abs() > 1e-12 {
+            // Where the section crosses the chord; beyond the road only a little, as in K1999.
+            t = (-d.cross(s.inner - p) / denom).clamp(-0.2, 1.2);
+            // One Newton step from the chord, as K1999 does: curvature is zero there and
+            // nearly linear in the lane near it.
+            const D_LANE: f64 = 1e-4;
+            let dk = menger(p, s.at(t + D_LANE), q) - menger(p, s.at(t), q);
+            if dk.abs() > 1e-9 {
+                t += D_LANE / dk * (target - menger(p, s.at(t), q));
+            }
+        }
+        let t = t.clamp(s.lo, s.hi);
+        lane[i] = t;
+        pts[i] = s.at(t);
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    use super::k1999::k1999;
     use super::*;
     use crate::track::LoadOptions;
 
@@ -595,8 +897,16 @@ mod tests {
             let line = RacingLine::compute(&track, &opts).unwrap();
             let centre = RacingLine::centreline(&track, &opts).unwrap();
             let max_k = |l: &RacingLine| l.points.iter().map(|p| p.curvature.abs()).fold(0.0, f64::max);
+            // It minimises ∫κ² (its turning ∫|κ|ds is at least 2π on any loop, and lower
+            // than the centreline's wiggles, but that is not what it minimises).
             assert!(
-                line.total_curvature() < 0.9 * centre.total_curvature(),
+                bending(&line) < 0.8 * bending(&centre),
+                "{name}: ∫κ²ds {} vs the centreline's {}",
+                bending(&line),
+                bending(&centre)
+            );
+            assert!(
+                line.total_curvature() < centre.total_curvature(),
                 "{name}: ∫|κ|ds {} vs the centreline's {}",
                 line.total_curvature(),
                 centre.total_curvature()
@@ -628,25 +938,21 @@ mod tests {
     }
 
     #[test]
-    fn on_a_ring_the_line_hugs_the_inside_at_the_margin() {
-        // On a ring every concentric circle has constant curvature, so K1999's condition
-        // (curvature linear between neighbours) does not pick one. Its update does: one
-        // Newton step from the chord, where curvature 2h/(c² + h²) of a bulge h over a chord
-        // of half-length c grows faster than its tangent 2h/c², stops short of the circle
-        // through the neighbours, so each sweep moves the line inwards until the margin
-        // holds it. That is also the quickest circle: a lap at v = √(a·r) takes 2π√(r/a).
+    fn on_a_ring_the_line_is_the_outer_circle_at_the_margin() {
+        // Every concentric circle has constant curvature 1/r, so Σκ² is least on the largest
+        // one the margin allows: the outer border less the margin.
         let (r, width) = (2.5, 1.0);
         let track = ring(r, width, 180);
         let opts = RacingLineOptions::default();
         let line = RacingLine::compute(&track, &opts).unwrap();
-        let want = r - 0.5 * width + opts.margin;
+        let want = r + 0.5 * width - opts.margin;
         for p in &line.points {
             // The border is a 180-gon, so the margin is to its edges, within r(1 − cos 1°).
             let rad = p.pos().norm();
             assert!((rad - want).abs() < 2e-3, "radius {rad} vs {want}");
             assert!(
                 (p.offset - (r - want)).abs() < 2e-3,
-                "offset {} (the inside is to the left)",
+                "offset {} (the outside is to the right)",
                 p.offset
             );
             assert!((p.curvature - 1.0 / want).abs() < 0.01, "curvature {}", p.curvature);
@@ -656,6 +962,73 @@ mod tests {
         assert!(line.points.iter().all(|p| (p.speed - v).abs() < 0.02));
         let lap = std::f64::consts::TAU * want / v;
         assert!((line.lap_time - lap).abs() < 0.01 * lap, "{} vs {lap}", line.lap_time);
+    }
+
+    /// ∫κ² ds of a line, 1/m: Σκ² weighted by each point's share of the length, so that
+    /// lines with different point counts (the centreline's are its waypoints) compare.
+    fn bending(line: &RacingLine) -> f64 {
+        let pts = line.positions();
+        let n = pts.len();
+        (0..n)
+            .map(|i| {
+                let ds = 0.5 * (pts[i].dist(pts[(i + n - 1) % n]) + pts[i].dist(pts[(i + 1) % n]));
+                line.points[i].curvature.powi(2) * ds
+            })
+            .sum()
+    }
+
+    #[test]
+    fn on_a_real_track_the_line_uses_the_width_and_bends_less_than_k1999() {
+        let track = builtin("reInvent2019_track");
+        let opts = RacingLineOptions::default();
+        let line = RacingLine::compute(&track, &opts).unwrap();
+        // Within a centimetre of the margin on both sides, each at several places (runs of
+        // points apart by at least a metre of line).
+        let (sections, centre_t) = sections(&track, &opts).unwrap();
+        let lane: Vec<f64> = line
+            .points
+            .iter()
+            .zip(&sections)
+            .map(|(p, s)| (p.pos() - s.inner).dot(s.outer - s.inner) / (s.outer - s.inner).norm_sq())
+            .collect();
+        let places = |near: &dyn Fn(usize) -> bool| {
+            let mut count = 0;
+            let mut last = f64::NEG_INFINITY;
+            for (i, p) in line.points.iter().enumerate() {
+                if near(i) && p.distance - last > 1.0 {
+                    count += 1;
+                }
+                if near(i) {
+                    last = p.distance;
+                }
+            }
+            count
+        };
+        let w = |i: usize| sections[i].inner.dist(sections[i].outer);
+        let inner = places(&|i| (lane[i] - sections[i].lo) * w(i) < 0.01);
+        let outer = places(&|i| (sections[i].hi - lane[i]) * w(i) < 0.01);
+        assert!(
+            inner >= 2 && outer >= 2,
+            "at the inner margin at {inner} places, the outer at {outer}"
+        );
+
+        // Lower Σκ² than K1999 from the same start over the same sections, and lower ∫κ² ds
+        // than the centreline and the inner lane.
+        let mut old = centre_t;
+        k1999(&sections, &mut old);
+        let old_pts: Vec<Vec2> = sections.iter().zip(&old).map(|(s, &t)| s.at(t)).collect();
+        let (new_cost, old_cost) = (curvature_cost(&line.positions()), curvature_cost(&old_pts));
+        assert!(new_cost < 0.8 * old_cost, "Σκ² {new_cost} vs K1999's {old_cost}");
+        let centre = RacingLine::centreline(&track, &opts).unwrap();
+        let lane_line = RacingLine::from_points(&track, track.inner_lane().ring().to_vec(), &opts);
+        for (what, other) in [("centreline", &centre), ("inner lane", &lane_line)] {
+            assert!(
+                bending(&line) < 0.8 * bending(other),
+                "∫κ²ds {} vs the {what}'s {}",
+                bending(&line),
+                bending(other)
+            );
+        }
     }
 
     #[test]
@@ -694,7 +1067,7 @@ mod tests {
             worst = worst.max(fwd.project_brute_force(p.pos()).dist);
         }
         assert!(
-            worst < 0.03,
+            worst < 0.005,
             "the reversed line is up to {worst} m from the forward one"
         );
         // Backwards, left is right: offsets and curvatures change sign.
