@@ -75,7 +75,7 @@ enum Command {
     /// waypoints, direction; `--json` for machine-readable output, `--sheet OUT.png` draws
     /// them all as a grid of top-down thumbnails.
     Tracks(commands::tracks::TracksArgs),
-    /// The racing line of a track (K1999 minimum curvature, the car's margin from the
+    /// The racing line of a track (minimum curvature, the car's margin from the
     /// borders) with its speed profile and lap time: line.csv (x, y, distance, offset,
     /// curvature, speed) for reward functions and line.png coloured by speed.
     Line(commands::line::LineArgs),

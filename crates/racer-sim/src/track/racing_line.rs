@@ -791,8 +791,9 @@ mod k1999 {
     /// Coulom's `AdjustRadius`: puts section i's point on the chord from `prev` to `next`, then
     /// moves it along the section by one Newton step (curvature is nearly linear in the lane
     /// near the chord, where it is zero) towards where the curvature prev → i → next is
-    /// `target`, and clamps it to the feasible lane range. The step falls a little short (see
-    /// the ring test), which draws the line towards the inside of long corners.
+    /// `target`, and clamps it to the feasible lane range. The step falls a little short,
+    /// which draws the line towards the inside of long corners (on a ring, to the inner
+    /// border plus the margin).
     pub(super) fn adjust(
         sections: &[Section],
         lane: &mut [f64],
@@ -1008,7 +1009,7 @@ mod tests {
         let inner = places(&|i| (lane[i] - sections[i].lo) * w(i) < 0.01);
         let outer = places(&|i| (sections[i].hi - lane[i]) * w(i) < 0.01);
         assert!(
-            inner >= 2 && outer >= 2,
+            inner >= 3 && outer >= 3,
             "at the inner margin at {inner} places, the outer at {outer}"
         );
 

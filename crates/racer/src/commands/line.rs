@@ -1,4 +1,4 @@
-//! `racer line TRACK`: the K1999 racing line of a track with its speed profile
+//! `racer line TRACK`: the minimum-curvature racing line of a track with its speed profile
 //! ([`racer_sim::track::racing_line`]), as `line.csv` (for reward functions) and `line.png`.
 
 use super::report::traces::{colormap, draw_colour_bar};
@@ -157,7 +157,7 @@ fn write_line_png(path: &Path, track: &Track, line: &RacingLine, centre_lap: f64
     let o = &line.options;
     top.draw(&Text::new(
         format!(
-            "{}{}: racing line (K1999), lap {:.2} s (centreline {:.2} s)",
+            "{}{}: minimum-curvature line, lap {:.2} s (centreline {:.2} s)",
             track.name(),
             if track.is_reversed() { ", reversed" } else { "" },
             line.lap_time,
