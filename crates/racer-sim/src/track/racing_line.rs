@@ -108,8 +108,8 @@ pub struct RacingLineOptions {
 impl RacingLineOptions {
     /// Limits taken from a car: margin = half its footprint width + [`SAFETY_MARGIN`];
     /// top speed = its speed command limit (DeepRacer's 4 m/s); lateral, forward and braking
-    /// accelerations = μ·g of its dynamic model's tyres (0.5 · 9.81 = 4.9 m/s² with the
-    /// URDF's μ = 0.5), the grip beyond which the dynamic car slides. The kinematic model has
+    /// accelerations = μ·g of its dynamic model's tyres (0.8 · 9.81 = 7.85 m/s² with the
+    /// calibrated μ = 0.8), the grip beyond which the dynamic car slides. The kinematic model has
     /// no grip limit and its speed lag allows more, so the dynamic car is the binding one.
     pub fn for_car(car: &CarParams) -> Self {
         let grip = car.dynamics.friction * GRAVITY;
@@ -942,7 +942,8 @@ mod tests {
     fn on_a_ring_the_line_is_the_outer_circle_at_the_margin() {
         // Every concentric circle has constant curvature 1/r, so Σκ² is least on the largest
         // one the margin allows: the outer border less the margin.
-        let (r, width) = (2.5, 1.0);
+        // Small enough that the corner speed stays under the 4 m/s top speed.
+        let (r, width) = (1.5, 1.0);
         let track = ring(r, width, 180);
         let opts = RacingLineOptions::default();
         let line = RacingLine::compute(&track, &opts).unwrap();
@@ -960,6 +961,7 @@ mod tests {
         }
         // Constant curvature: constant speed √(a r) under 4 m/s, and the lap is 2πr / v.
         let v = (opts.max_lateral_accel * want).sqrt();
+        assert!(v < opts.max_speed, "{v}");
         assert!(line.points.iter().all(|p| (p.speed - v).abs() < 0.02));
         let lap = std::f64::consts::TAU * want / v;
         assert!((line.lap_time - lap).abs() < 0.01 * lap, "{} vs {lap}", line.lap_time);

@@ -27,13 +27,13 @@ pub struct LineArgs {
     /// Top speed, m/s [default: 4, DeepRacer's highest speed action].
     #[arg(long, value_name = "M/S", value_parser = positive, allow_negative_numbers = true)]
     max_speed: Option<f64>,
-    /// Highest lateral acceleration, m/s² [default: μ·g = 4.905 of the dynamic car's tyres].
+    /// Highest lateral acceleration, m/s² [default: μ·g = 7.85 of the dynamic car's tyres].
     #[arg(long, value_name = "M/S²", value_parser = positive, allow_negative_numbers = true)]
     lateral_accel: Option<f64>,
-    /// Highest forward acceleration, m/s² [default: μ·g = 4.905].
+    /// Highest forward acceleration, m/s² [default: μ·g = 7.85].
     #[arg(long, value_name = "M/S²", value_parser = positive, allow_negative_numbers = true)]
     accel: Option<f64>,
-    /// Highest braking deceleration, m/s² [default: μ·g = 4.905].
+    /// Highest braking deceleration, m/s² [default: μ·g = 7.85].
     #[arg(long, value_name = "M/S²", value_parser = positive, allow_negative_numbers = true)]
     brake: Option<f64>,
     /// Distance between the line's points along the centreline, m (0.005 to 1) [default: 0.05].
@@ -169,7 +169,7 @@ fn write_line_png(path: &Path, track: &Track, line: &RacingLine, centre_lap: f64
     .map_err(de)?;
     top.draw(&Text::new(
         format!(
-            "{:.2} m; margin {:.3} m from the borders; top speed {} m/s, lateral {} m/s², accel {} m/s², brake {} m/s²",
+            "{:.2} m; margin {:.3} m from the borders; top speed {:.2} m/s, lateral {:.3} m/s², accel {:.3} m/s², brake {:.3} m/s²",
             line.length, o.margin, o.max_speed, o.max_lateral_accel, o.max_accel, o.max_brake
         ),
         (16, 38),
