@@ -8,6 +8,7 @@
 //!
 //! Points: `iteration` (after an iteration's update, before its metrics row and
 //! checkpoint), `checkpoint_weights` (between a checkpoint's weight file and its JSON),
+//! `checkpoint` (just after an iteration's checkpoint is complete),
 //! `final_evaluation` (after the first cell of the final evaluation), and `nan_gradient`
 //! (poisons one gradient with NaN in the `n`-th minibatch step, for the non-finite guard).
 //!

@@ -47,7 +47,9 @@ pub struct IterationReport<'a> {
     pub stats: &'a IterationStats,
     /// This iteration's training-time evaluation, if it had one.
     pub eval: Option<&'a EvalStats>,
-    /// The checkpoint written after this iteration, if one was.
+    /// The checkpoint this iteration ends with, if it has one: written right after this
+    /// report (so that a record the caller writes of the iteration is never missing
+    /// from a run resumed from that checkpoint), and the training env is then replaced.
     pub checkpoint: Option<&'a Path>,
 }
 
@@ -99,20 +101,24 @@ pub fn run(
         }
         logger.log(stats.global_step, &scalars)?;
         let finished = trainer.iteration() >= opts.iterations;
-        let mut written = None;
-        if finished || stats.iteration.is_multiple_of(opts.checkpoint_interval.max(1)) {
-            let stem = format!("iter_{:06}", stats.iteration);
-            let ck = trainer.save_checkpoint(&opts.checkpoint_dir, &stem, opts.model_metadata.clone())?;
-            *last_checkpoint = Some(ck.clone());
-            written = Some(ck);
-            env = make_env();
-            trainer.reset_rollout_state();
-        }
+        let stem = format!("iter_{:06}", stats.iteration);
+        let due = finished || stats.iteration.is_multiple_of(opts.checkpoint_interval.max(1));
+        let ck_path = due.then(|| opts.checkpoint_dir.join(format!("{stem}.json")));
+        // Before the checkpoint: what the caller records of this iteration (its sim-trace
+        // file) is on disk before a checkpoint that a resume would start after.
         on_iteration(IterationReport {
             stats: &stats,
             eval: eval.as_ref(),
-            checkpoint: written.as_deref(),
+            checkpoint: ck_path.as_deref(),
         });
+        if due {
+            let ck = trainer.save_checkpoint(&opts.checkpoint_dir, &stem, opts.model_metadata.clone())?;
+            debug_assert_eq!(Some(&ck), ck_path.as_ref());
+            crate::fault::kill_point("checkpoint");
+            *last_checkpoint = Some(ck);
+            env = make_env();
+            trainer.reset_rollout_state();
+        }
     }
     match last_checkpoint {
         // The loop's last iteration saved one, or the run was resumed already at `iterations`

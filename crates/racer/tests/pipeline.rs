@@ -236,6 +236,9 @@ fn pipeline_end_to_end_with_warm_start_and_exact_resume() {
     run_killed_at(&mb, "iteration@2");
     // ... between the weight files of the next checkpoint and its JSON ...
     run_killed_at(&mb, "checkpoint_weights@1");
+    // ... just after a checkpoint (its iteration's sim-trace file must already be written:
+    // the resume starts after it) ...
+    run_killed_at(&mb, "checkpoint@1");
     // ... and after the first cell of the final evaluation.
     run_killed_at(&mb, "final_evaluation@1");
     assert!(b.join("second/DONE").is_file() && !b.join("eval/results.json").exists());
