@@ -394,7 +394,11 @@ impl VectorEnv for VecEnv {
         self.batch.truncated.fill(false);
         self.batch.finished.clear();
         self.running.fill(true);
-        let tapped: Vec<usize> = self.taps.iter().map(|t| t.env).collect();
+        // Each tapped env once: tap_reset tells every tap of that env (a trainer taps env 0
+        // with both its sim trace and the live view).
+        let mut tapped: Vec<usize> = self.taps.iter().map(|t| t.env).collect();
+        tapped.sort_unstable();
+        tapped.dedup();
         for i in tapped {
             self.tap_reset(i);
         }

@@ -346,3 +346,27 @@ fn a_tap_sees_its_envs_observations_as_the_batch_holds_them() {
     );
     assert_eq!(tap.lock().unwrap().steps.len(), 200);
 }
+
+#[test]
+fn two_taps_on_one_env_each_see_one_start_per_reset() {
+    use racer_sim::{EnvObs, EnvTap, RacerEnv};
+    use std::sync::{Arc, Mutex};
+    struct Starts(usize);
+    impl EnvTap for Starts {
+        fn episode_started(&mut self, _env: &RacerEnv, _obs: EnvObs<'_>) {
+            self.0 += 1;
+        }
+        fn stepped(&mut self, _env: &RacerEnv, _action: i64, _done: bool, _obs: EnvObs<'_>) {}
+    }
+    let mut env = VecEnv::new(&EnvConfig::default(), 2, 0, Some(1)).unwrap();
+    // As the trainer taps env 0: its sim trace and the live view.
+    let taps = [Arc::new(Mutex::new(Starts(0))), Arc::new(Mutex::new(Starts(0)))];
+    for t in &taps {
+        env.tap_env(0, Arc::clone(t) as _);
+    }
+    env.reset(0);
+    env.reset(1);
+    for t in &taps {
+        assert_eq!(t.lock().unwrap().0, 2, "one episode start per reset and tap");
+    }
+}
