@@ -71,5 +71,5 @@ def reward_function(params):
 
     closeness = max(0.0, 1.0 - distance / (0.5 * params["track_width"]))
     target = nearest[2]
-    speed_match = max(0.0, 1.0 - abs(params["speed"] - target) / target)
+    speed_match = max(0.0, 1.0 - abs(params["speed"] - target) / max(target, 1e-6))
     return float(1e-3 + closeness**2 + 0.5 * closeness * speed_match)

@@ -15,6 +15,7 @@
 //! biases 0 (CleanRL's `layer_init`). Variable names (`encoder.stereo.left.conv1.weight`,
 //! `actor.out.bias`, `actor.log_std`, …) are the checkpoint contract: see [`Policy::layout`].
 
+use racer_sim::camera::RGB_FRONT_CAMERA_HINT;
 use racer_sim::{ActionSpec, ObsDtype, ObsPart, ObsSpec};
 use serde::{Deserialize, Serialize};
 use tch::nn;
@@ -366,13 +367,6 @@ fn part_frames(buf: &Tensor, part: &ObsPart, frames: i64) -> Tensor {
 /// `Grey::processImage`), so a model trained on colour would not run on the car.
 pub const FRONT_CAMERA_CHANNELS: usize = 1;
 
-/// Appended to the error for a front camera of another channel count: racer itself rendered
-/// it as RGB `[3, H, W]` before it matched the car, so such a checkpoint is most likely one
-/// of those.
-const RGB_FRONT_CAMERA_HINT: &str = ": racer's FRONT_FACING_CAMERA is one grey channel [1, H, W], as the \
-     DeepRacer car feeds it; a network trained on the former 3-channel RGB front camera cannot \
-     read it (retrain the model)";
-
 #[derive(Debug)]
 struct CameraCnn {
     conv1: Conv,
@@ -418,7 +412,11 @@ impl CameraBranch {
                 part.name,
                 part.dtype.as_str(),
                 part.shape,
-                if stereo { "" } else { RGB_FRONT_CAMERA_HINT }
+                if stereo {
+                    String::new()
+                } else {
+                    format!(": {RGB_FRONT_CAMERA_HINT}")
+                }
             )));
         }
         let (c, h, w) = (part.shape[0] as i64, part.shape[1] as i64, part.shape[2] as i64);

@@ -161,11 +161,9 @@ impl ObsSpec {
                                 // racer rendered the front camera as RGB before it matched the
                                 // car's one grey channel: name the likely cause.
                                 if p.name == "FRONT_FACING_CAMERA" && p.shape[0] == 3 && q.shape[0] == 1 {
-                                    "; the model was trained on racer's former 3-channel RGB front \
-                                     camera, which is one grey channel now (as the DeepRacer car feeds \
-                                     it): retrain it"
+                                    format!("; {}", crate::camera::RGB_FRONT_CAMERA_HINT)
                                 } else {
-                                    ""
+                                    String::new()
                                 }
                             )
                         } else {

@@ -229,4 +229,6 @@ fn pure_pursuit_on_reinvent_base_with_the_dynamic_car() {
     assert_eq!(end.status, EpisodeStatus::LapComplete, "{end:?}");
     let fast = drive_episode(&mut env, &PurePursuit::new(2.5), 0, 3000, &mut ()).unwrap();
     println!("reinvent_base, dynamic car: 1.5 m/s {end:?}; 2.5 m/s {fast:?}");
+    assert_eq!(fast.status, EpisodeStatus::OffTrack, "{fast:?}");
+    assert!(fast.progress < 50.0, "{fast:?}");
 }

@@ -213,9 +213,7 @@ impl LiveTap {
         let result = serde_json::to_vec(&frame)
             .map_err(std::io::Error::other)
             .and_then(|bytes| {
-                let tmp = self.dir.join(format!(".{FRAME_FILE}.tmp"));
-                std::fs::write(&tmp, bytes)?;
-                std::fs::rename(&tmp, self.dir.join(FRAME_FILE))
+                racer_rl::files::write_atomic(&self.dir.join(FRAME_FILE), &bytes).map_err(std::io::Error::other)
             });
         match result {
             Ok(()) => self.frames += 1,

@@ -272,6 +272,25 @@ pub fn draw_racing_line<DB: DrawingBackend>(
 
 /// The racing line of a track with the default options, for drawing: `None` where it has
 /// none (a road narrower than the car plus its margin), which leaves a picture without it.
-pub fn reference_racing_line(track: &Track) -> Option<RacingLine> {
-    RacingLine::compute(track, &RacingLineOptions::default()).ok()
+/// Computed once per track and direction in a process (about 0.3 s each; `racer report`
+/// draws it in two figures per analysed iteration).
+pub fn reference_racing_line(track: &Track) -> Option<std::sync::Arc<RacingLine>> {
+    use std::collections::HashMap;
+    use std::sync::{Arc, Mutex, OnceLock};
+    type Key = (String, bool, u64);
+    static LINES: OnceLock<Mutex<HashMap<Key, Option<Arc<RacingLine>>>>> = OnceLock::new();
+    // The length tells apart a track file and its width-scaled variants of one name.
+    let key = (track.name().to_string(), track.is_reversed(), track.length().to_bits());
+    let mut lines = LINES
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
+    lines
+        .entry(key)
+        .or_insert_with(|| {
+            RacingLine::compute(track, &RacingLineOptions::default())
+                .ok()
+                .map(Arc::new)
+        })
+        .clone()
 }

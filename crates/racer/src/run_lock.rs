@@ -75,9 +75,10 @@ pub fn holder(dir: &Path) -> Option<u32> {
     let locks = std::fs::read_to_string("/proc/locks").ok()?;
     let (major, minor) = (libc::major(meta.dev()), libc::minor(meta.dev()));
     locks.lines().find_map(|line| {
-        // `1: FLOCK  ADVISORY  WRITE 1234 fd:01:5678 0 EOF` (a blocked waiter adds `->`).
+        // `1: FLOCK  ADVISORY  WRITE 1234 fd:01:5678 0 EOF`; a blocked waiter's line reads
+        // `1: -> FLOCK ...`, so the second field also drops waiters.
         let f: Vec<&str> = line.split_whitespace().collect();
-        if f.get(1) != Some(&"FLOCK") || f.get(2) == Some(&"->") {
+        if f.get(1) != Some(&"FLOCK") {
             return None;
         }
         let pid: u32 = f.get(4)?.parse().ok()?;

@@ -35,9 +35,18 @@ fn experiment(dir: &Path, iterations: u64, reward: &str) -> PathBuf {
 /// `racer train EXP --out OUT`, run from a different working directory than the
 /// experiment's, so relative reward paths must be resolved against the experiment file.
 fn train(exp: &Path, out: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_racer"))
-        .env("OMP_NUM_THREADS", "1")
-        .current_dir(std::env::temp_dir())
+    train_in(exp, out, &std::env::temp_dir(), None)
+}
+
+/// `racer train` run from `cwd`, with `RACING_LINE_CSV` set to `line` or removed (so a
+/// variable in the caller's shell cannot decide a test).
+fn train_in(exp: &Path, out: &Path, cwd: &Path, line: Option<&Path>) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_racer"));
+    c.env("OMP_NUM_THREADS", "1").env_remove("RACING_LINE_CSV");
+    if let Some(line) = line {
+        c.env("RACING_LINE_CSV", line);
+    }
+    c.current_dir(cwd)
         .arg("train")
         .arg(exp)
         .arg("--out")
@@ -201,7 +210,8 @@ fn the_racing_line_example_trains_with_its_line() {
     )
     .unwrap();
     let exp = experiment(&d, 1, "follow_racing_line.py");
-    let missing = train(&exp, &d.join("no-line"));
+    // Run from `d`, where no line.csv lies (the example also looks in the working directory).
+    let missing = train_in(&exp, &d.join("no-line"), &d, None);
     assert!(!missing.status.success());
     assert!(text(&missing).contains("racer line TRACK"), "{}", text(&missing));
 
@@ -211,16 +221,7 @@ fn the_racing_line_example_trains_with_its_line() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", text(&o));
-    let run = Command::new(env!("CARGO_BIN_EXE_racer"))
-        .env("OMP_NUM_THREADS", "1")
-        .env("RACING_LINE_CSV", d.join("line/line.csv"))
-        .current_dir(std::env::temp_dir())
-        .arg("train")
-        .arg(&exp)
-        .arg("--out")
-        .arg(d.join("run"))
-        .output()
-        .unwrap();
+    let run = train_in(&exp, &d.join("run"), &d, Some(&d.join("line/line.csv")));
     assert!(run.status.success(), "{}", text(&run));
     let progress = std::fs::read_to_string(d.join("run/progress.csv")).unwrap();
     assert_eq!(progress.lines().count(), 2, "a header and one iteration: {progress}");

@@ -30,6 +30,13 @@ use crate::scene::{ObjectKind, SceneObject};
 use crate::track::Track;
 use std::sync::Arc;
 
+/// Why a model whose `FRONT_FACING_CAMERA` has 3 channels does not fit: racer rendered that
+/// camera as RGB `[3, H, W]` before it matched the car, so such a model is most likely one of
+/// those. Every place that refuses one (the layout check, the policy, the export) says this.
+pub const RGB_FRONT_CAMERA_HINT: &str = "racer's FRONT_FACING_CAMERA is one grey channel [1, H, W], as the \
+     DeepRacer car feeds it; a network trained on the former 3-channel RGB front camera cannot \
+     read it (retrain the model)";
+
 /// Which camera rig the car carries (the simapp's sensor names).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CameraKind {

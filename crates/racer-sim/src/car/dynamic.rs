@@ -178,14 +178,15 @@ impl DynamicParams {
                 1000.0,
                 "per radian per unit load",
             ),
+            // 0: no locked-drive moment (an open differential).
+            (
+                "drive_slip_stiffness",
+                self.drive_slip_stiffness,
+                0.0,
+                1000.0,
+                "per unit slip per unit load",
+            ),
         ];
-        // 0 is allowed here (no locked-drive moment), unlike the ranges above.
-        if !(self.drive_slip_stiffness.is_finite() && (0.0..=1000.0).contains(&self.drive_slip_stiffness)) {
-            return Err(format!(
-                "drive_slip_stiffness must be a number in [0, 1000] per unit slip per unit load, got {}",
-                self.drive_slip_stiffness
-            ));
-        }
         for (name, v, lo, hi, unit) in ranges {
             if !(v.is_finite() && (lo..=hi).contains(&v)) {
                 return Err(format!("{name} must be a number in [{lo}, {hi}] {unit}, got {v}"));

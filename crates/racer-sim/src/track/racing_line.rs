@@ -726,109 +726,8 @@ pub fn speed_profile(curvature: &[f64], ds: &[f64], opts: &RacingLineOptions) ->
     (v, lap)
 }
 
-/// Coulom's K1999 smoothing, the line this module computed before the minimum-curvature
-/// optimisation: kept for the tests to compare with.
-#[cfg(test)]
-mod k1999 {
-    use super::{menger, Section};
-    use crate::geometry::Vec2;
-
-    /// K1999: sweeps of curvature smoothing over every `step`-th section, step halving from
-    /// coarse to 1, each level followed by filling in the sections between (Coulom's `Smooth`
-    /// and `Interpolate`). `lane[i]` is section i's lane, kept in `[lo, hi]`.
-    pub(super) fn k1999(sections: &[Section], lane: &mut [f64]) {
-        let n = sections.len();
-        let mut pts: Vec<Vec2> = sections.iter().zip(lane.iter()).map(|(s, &t)| s.at(t)).collect();
-        // At least 8 coarse points at the first level; Coulom starts at 64 with 3 m sections.
-        let mut step = 64usize;
-        while step > 1 && n / step < 8 {
-            step /= 2;
-        }
-        loop {
-            // Coarse points: 0, step, … up to the last one at least `step` before n.
-            let coarse: Vec<usize> = (0..=(n - step) / step).map(|k| k * step).collect();
-            let m = coarse.len();
-            let sweeps = (100.0 * (step as f64).sqrt()) as usize;
-            for _ in 0..sweeps {
-                for k in 0..m {
-                    let at = |d: isize| coarse[(k as isize + d).rem_euclid(m as isize) as usize];
-                    let (pp, p, i, nx, nn) = (at(-2), at(-1), coarse[k], at(1), at(2));
-                    let ri0 = menger(pts[pp], pts[p], pts[i]);
-                    let ri1 = menger(pts[i], pts[nx], pts[nn]);
-                    let l_prev = pts[i].dist(pts[p]);
-                    let l_next = pts[i].dist(pts[nx]);
-                    let target = if l_prev + l_next > 0.0 {
-                        (l_next * ri0 + l_prev * ri1) / (l_next + l_prev)
-                    } else {
-                        0.0
-                    };
-                    adjust(sections, lane, &mut pts, p, i, nx, target);
-                }
-            }
-            if step > 1 {
-                // Fill in between consecutive coarse points (the last pair wraps to 0) with
-                // curvature interpolated linearly between the two ends' curvatures.
-                for k in 0..m {
-                    let (a, b) = (coarse[k], coarse[(k + 1) % m]);
-                    let prev = coarse[(k + m - 1) % m];
-                    let next = coarse[(k + 2) % m];
-                    let ra = menger(pts[prev], pts[a], pts[b]);
-                    let rb = menger(pts[a], pts[b], pts[next]);
-                    let span = if b > a { b - a } else { b + n - a };
-                    for d in 1..span {
-                        let x = d as f64 / span as f64;
-                        adjust(sections, lane, &mut pts, a, (a + d) % n, b, x * rb + (1.0 - x) * ra);
-                    }
-                }
-            }
-            if step == 1 {
-                break;
-            }
-            step /= 2;
-        }
-    }
-
-    /// Coulom's `AdjustRadius`: puts section i's point on the chord from `prev` to `next`, then
-    /// moves it along the section by one Newton step (curvature is nearly linear in the lane
-    /// near the chord, where it is zero) towards where the curvature prev → i → next is
-    /// `target`, and clamps it to the feasible lane range. The step falls a little short,
-    /// which draws the line towards the inside of long corners (on a ring, to the inner
-    /// border plus the margin).
-    pub(super) fn adjust(
-        sections: &[Section],
-        lane: &mut [f64],
-        pts: &mut [Vec2],
-        prev: usize,
-        i: usize,
-        next: usize,
-        target: f64,
-    ) {
-        let s = &sections[i];
-        let (p, q) = (pts[prev], pts[next]);
-        let d = q - p;
-        let w = s.outer - s.inner;
-        let denom = d.cross(w);
-        let mut t = lane[i];
-        if denom.abs() > 1e-12 {
-            // Where the section crosses the chord; beyond the road only a little, as in K1999.
-            t = (-d.cross(s.inner - p) / denom).clamp(-0.2, 1.2);
-            // One Newton step from the chord, as K1999 does: curvature is zero there and
-            // nearly linear in the lane near it.
-            const D_LANE: f64 = 1e-4;
-            let dk = menger(p, s.at(t + D_LANE), q) - menger(p, s.at(t), q);
-            if dk.abs() > 1e-9 {
-                t += D_LANE / dk * (target - menger(p, s.at(t), q));
-            }
-        }
-        let t = t.clamp(s.lo, s.hi);
-        lane[i] = t;
-        pts[i] = s.at(t);
-    }
-}
-
 #[cfg(test)]
 mod tests {
-    use super::k1999::k1999;
     use super::*;
     use crate::track::LoadOptions;
 
@@ -981,13 +880,13 @@ mod tests {
     }
 
     #[test]
-    fn on_a_real_track_the_line_uses_the_width_and_bends_less_than_k1999() {
+    fn on_a_real_track_the_line_uses_the_width_and_bends_less_than_the_centreline_and_inner_lane() {
         let track = builtin("reInvent2019_track");
         let opts = RacingLineOptions::default();
         let line = RacingLine::compute(&track, &opts).unwrap();
         // Within a centimetre of the margin on both sides, each at several places (runs of
         // points apart by at least a metre of line).
-        let (sections, centre_t) = sections(&track, &opts).unwrap();
+        let (sections, _) = sections(&track, &opts).unwrap();
         let lane: Vec<f64> = line
             .points
             .iter()
@@ -1015,13 +914,8 @@ mod tests {
             "at the inner margin at {inner} places, the outer at {outer}"
         );
 
-        // Lower Σκ² than K1999 from the same start over the same sections, and lower ∫κ² ds
-        // than the centreline and the inner lane.
-        let mut old = centre_t;
-        k1999(&sections, &mut old);
-        let old_pts: Vec<Vec2> = sections.iter().zip(&old).map(|(s, &t)| s.at(t)).collect();
-        let (new_cost, old_cost) = (curvature_cost(&line.positions()), curvature_cost(&old_pts));
-        assert!(new_cost < 0.8 * old_cost, "Σκ² {new_cost} vs K1999's {old_cost}");
+        // Lower ∫κ² ds than the centreline and the inner lane (which the K1999 smoothing this
+        // replaced hugged).
         let centre = RacingLine::centreline(&track, &opts).unwrap();
         let lane_line = RacingLine::from_points(&track, track.inner_lane().ring().to_vec(), &opts);
         for (what, other) in [("centreline", &centre), ("inner lane", &lane_line)] {

@@ -10,6 +10,7 @@
 use anyhow::{anyhow, bail, Context};
 use racer_rl::checkpoint::CheckpointMeta;
 use racer_rl::policy::{ConvSpec, FRONT_CAMERA_CHANNELS};
+use racer_sim::camera::RGB_FRONT_CAMERA_HINT;
 use racer_sim::{ActionSpec, ObsDtype};
 use std::path::Path;
 
@@ -178,14 +179,9 @@ impl PolicyNet {
                             json.display(),
                             part.shape,
                             if stereo {
-                                ""
+                                String::new()
                             } else {
-                                // The car feeds a front-camera model one grey channel (see
-                                // racer_rl::policy::FRONT_CAMERA_CHANNELS); racer used to
-                                // train on RGB, and such a model would not run there.
-                                ": the car feeds FRONT_FACING_CAMERA as one grey channel; a model \
-                                 trained on racer's former 3-channel RGB front camera cannot run on \
-                                 it (retrain it)"
+                                format!(": {RGB_FRONT_CAMERA_HINT}")
                             }
                         );
                     }
