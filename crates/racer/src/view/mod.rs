@@ -311,34 +311,27 @@ fn not_found(what: String) -> Response {
 
 #[derive(Deserialize)]
 struct TrackQuery {
-    name: String,
+    /// The stage whose track (its config's `env.world_name`, loaded as it trained) to draw:
+    /// the page never names a file, so the server reads no track the run does not use.
+    stage: String,
     #[serde(default)]
     reversed: bool,
 }
 
-/// A track's outline for the page: borders and centre line as `[x, y]` lists.
-fn track_json(name: &str, reversed: bool) -> anyhow::Result<serde_json::Value> {
-    let track = racer_sim::track::Track::resolve(name, Default::default())
-        .with_context(|| format!("loading track {name:?}"))?;
-    let track = if reversed { track.reversed() } else { track };
-    let pts = |l: &racer_sim::track::TrackLine| l.points().iter().map(|p| [p.x, p.y]).collect::<Vec<_>>();
-    Ok(serde_json::json!({
-        "name": track.name(),
-        "reversed": reversed,
-        "length": track.length(),
-        "outer": pts(track.outer_border()),
-        "inner": pts(track.inner_border()),
-        "center": pts(track.center()),
-        "waypoints": track.waypoints().len(),
-    }))
-}
-
-fn cached_track(s: &ViewState, name: &str, reversed: bool) -> anyhow::Result<Arc<serde_json::Value>> {
-    let key = (name.to_string(), reversed);
+/// A stage's track outline for the page: borders and centre line as `[x, y]` lists
+/// (`analysis::track_outline`), read once per stage and direction.
+fn cached_track(s: &ViewState, stage: &str, reversed: bool) -> anyhow::Result<Arc<serde_json::Value>> {
+    let key = (stage.to_string(), reversed);
     if let Some(t) = s.tracks.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
         return Ok(Arc::clone(t));
     }
-    let t = Arc::new(track_json(name, reversed)?);
+    let dir = s
+        .run
+        .known_stage_dir(stage)
+        .ok_or_else(|| anyhow::anyhow!("no stage {stage:?} in this run"))?;
+    let track = crate::analysis::stage_track(&dir)?;
+    let track = if reversed { track.reversed() } else { track };
+    let t = Arc::new(serde_json::to_value(crate::analysis::track_outline(&track))?);
     s.tracks
         .lock()
         .unwrap_or_else(|e| e.into_inner())
@@ -347,7 +340,7 @@ fn cached_track(s: &ViewState, name: &str, reversed: bool) -> anyhow::Result<Arc
 }
 
 async fn api_track(State(s): State<Arc<ViewState>>, Query(q): Query<TrackQuery>) -> Response {
-    match cached_track(&s, &q.name, q.reversed) {
+    match cached_track(&s, &q.stage, q.reversed) {
         Ok(t) => Json(t.as_ref().clone()).into_response(),
         Err(e) => not_found(format!("{e:#}")),
     }
