@@ -6,20 +6,17 @@
 
 use plotters::prelude::*;
 use racer_sim::car::{CarModel, CarParams, CarState, DynamicParams};
-use racer_sim::geometry::{wrap_angle, Pose};
+use racer_sim::geometry::Pose;
 
-const STEP: f64 = 1.0 / 15.0;
+#[path = "../tests/common/simapp_car.rs"]
+mod simapp_car;
+use simapp_car::{corner_ratio, reference, STEP};
 /// DejaVu Sans from the racer crate's assets, so the text needs no system font.
 static FONT: &[u8] = include_bytes!("../../racer/assets/DejaVuSans.ttf");
-static REFERENCE: &str = include_str!("../tests/data/simapp_car_reference.csv");
 
 /// The calibrated dynamic car, as `[car] model = "dynamic"` builds it.
 fn calibrated() -> CarParams {
-    CarParams {
-        model: CarModel::Dynamic,
-        speed_time_constant: CarModel::Dynamic.default_speed_time_constant(),
-        ..CarParams::default()
-    }
+    CarParams::for_model(CarModel::Dynamic)
 }
 
 /// The dynamic car before the calibration.
@@ -48,38 +45,22 @@ fn from_rest(p: &CarParams, speed: f64, steps: usize) -> Vec<(f64, f64)> {
     out
 }
 
-/// Path curvature over the kinematic tan δ / L after 6 s of `deg` and `speed`.
-fn corner_ratio(p: &CarParams, deg: f64, speed: f64) -> f64 {
-    let mut c = CarState::at_rest(Pose::default());
-    let mut prev = c;
-    for _ in 0..90 {
-        prev = c;
-        c.advance(p, deg.to_radians(), speed, STEP);
-    }
-    let d = c.pose.pos.dist(prev.pose.pos);
-    wrap_angle(c.pose.yaw - prev.pose.yaw) / d / (deg.to_radians().tan() / p.wheelbase())
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::env::args()
         .nth(1)
         .unwrap_or_else(|| "docs/car_calibration.png".into());
     plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "the embedded font")?;
-    let rows: Vec<Vec<&str>> = REFERENCE
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.starts_with("kind,"))
-        .map(|l| l.split(',').collect())
-        .collect();
+    let rows = reference();
     // The simapp's from-rest trace: the k-th commanded step ends at k/15 s.
     let rest: Vec<(f64, f64)> = rows
         .iter()
-        .filter(|r| r[0] == "rest")
-        .map(|r| (r[3].parse::<f64>().unwrap() * STEP, r[4].parse::<f64>().unwrap()))
+        .filter(|r| r.kind == "rest")
+        .map(|r| (r.step as f64 * STEP, r.speed))
         .collect();
     let corners: Vec<(f64, f64, f64)> = rows
         .iter()
-        .filter(|r| r[0] == "corner")
-        .map(|r| (r[1].parse().unwrap(), r[2].parse().unwrap(), r[5].parse().unwrap()))
+        .filter(|r| r.kind == "corner")
+        .map(|r| (r.from, r.to, r.ratio))
         .collect();
 
     let root = BitMapBackend::new(&out, (1200, 480)).into_drawing_area();
@@ -150,13 +131,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let speeds: Vec<f64> = (2..=28).map(|k| k as f64 * 0.1).collect();
         chart
             .draw_series(LineSeries::new(
-                speeds.iter().map(|&v| (v, corner_ratio(&calibrated(), deg, v))),
+                speeds.iter().map(|&v| (v, corner_ratio(&calibrated(), deg, v).0)),
                 c.stroke_width(3),
             ))?
             .label(format!("racer, {deg}° steer"))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
         chart.draw_series(DashedLineSeries::new(
-            speeds.iter().map(|&v| (v, corner_ratio(&old(), deg, v))),
+            speeds.iter().map(|&v| (v, corner_ratio(&old(), deg, v).0)),
             6,
             4,
             c.stroke_width(1),

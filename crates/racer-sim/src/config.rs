@@ -686,6 +686,17 @@ mod tests {
     }
 
     #[test]
+    fn a_car_model_key_alone_builds_that_models_default_car() {
+        for model in [CarModel::Kinematic, CarModel::Dynamic] {
+            let text = format!("[car]\nmodel = \"{}\"\n", model.name());
+            let c = EnvConfig::from_toml_str(&text, "car.toml").unwrap();
+            assert_eq!(c.car_params(), CarParams::for_model(model), "{model:?}");
+        }
+        assert_eq!(CarParams::for_model(CarModel::Dynamic).speed_time_constant, 0.0);
+        assert_eq!(CarParams::for_model(CarModel::Kinematic), CarParams::default());
+    }
+
+    #[test]
     fn gt_keys_are_accepted() {
         let text = r#"
 WORLD_NAME = "Vegas_track"

@@ -8,51 +8,18 @@
 //! With the parameters before the calibration (μ 0.5, a 0.1 s speed lag, no locked-drive
 //! moment) the from-rest, the speed-change and the corner checks all fail.
 
-use racer_sim::car::{CarModel, CarParams, CarState, Command};
+use racer_sim::car::{CarModel, CarState, Command};
 use racer_sim::config::{EnvConfig, Sensor};
-use racer_sim::geometry::{wrap_angle, Pose};
+use racer_sim::geometry::Pose;
 use racer_sim::EnvShared;
 use racer_sim::EpisodeStatus;
 use racer_sim::VecEnv;
 use racer_sim::{drive_episode, PurePursuit};
 use racer_sim::{Actions, VectorEnv};
 
-const STEP: f64 = 1.0 / 15.0;
-
-/// One row of the reference CSV.
-struct Row {
-    kind: String,
-    from: f64,
-    to: f64,
-    step: i64,
-    speed: f64,
-    ratio: f64,
-}
-
-fn reference() -> Vec<Row> {
-    let text = include_str!("data/simapp_car_reference.csv");
-    let num = |s: &str| {
-        if s.is_empty() {
-            f64::NAN
-        } else {
-            s.parse::<f64>().unwrap()
-        }
-    };
-    text.lines()
-        .filter(|l| !l.starts_with('#') && !l.starts_with("kind,"))
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            Row {
-                kind: f[0].to_string(),
-                from: num(f[1]),
-                to: num(f[2]),
-                step: if f[3].is_empty() { 0 } else { f[3].parse().unwrap() },
-                speed: num(f[4]),
-                ratio: num(f[5]),
-            }
-        })
-        .collect()
-}
+#[path = "common/simapp_car.rs"]
+mod simapp_car;
+use simapp_car::{corner_ratio, reference, STEP};
 
 fn dynamic_config() -> EnvConfig {
     let mut cfg = EnvConfig {
@@ -87,21 +54,6 @@ fn speeds_from_rest(cfg: &EnvConfig, speed: f64, steps: usize) -> Vec<f64> {
 /// The first step (1-based) whose speed is within 5 % of `target`.
 fn steps_to_reach(speeds: &[f64], target: f64) -> Option<usize> {
     speeds.iter().position(|&v| v >= 0.95 * target).map(|k| k + 1)
-}
-
-/// Path curvature over the kinematic tan δ / L after `seconds` of a held command, and the
-/// speed then (the car alone: a held corner leaves any track).
-fn corner_ratio(p: &CarParams, deg: f64, speed: f64) -> (f64, f64) {
-    let mut c = CarState::at_rest(Pose::default());
-    let (s, v) = p.clip_command(deg, speed);
-    let mut prev = c;
-    for _ in 0..90 {
-        prev = c;
-        c.advance(p, s, v, STEP);
-    }
-    let d = c.pose.pos.dist(prev.pose.pos);
-    let curvature = wrap_angle(c.pose.yaw - prev.pose.yaw) / d;
-    (curvature / (deg.to_radians().tan() / p.wheelbase()), d / STEP)
 }
 
 /// The dynamic car's parameters before the calibration: the URDF's μ 0.5, the kinematic

@@ -156,6 +156,17 @@ impl Default for CarParams {
 }
 
 impl CarParams {
+    /// The default car of `model`: the URDF geometry with that model's own speed lag
+    /// ([`CarModel::default_speed_time_constant`]), as `[car] model = "…"` builds it when no
+    /// other key is set. `CarParams { model, ..Default::default() }` keeps the kinematic lag.
+    pub fn for_model(model: CarModel) -> CarParams {
+        CarParams {
+            model,
+            speed_time_constant: model.default_speed_time_constant(),
+            ..CarParams::default()
+        }
+    }
+
     /// Distance between the axles.
     pub fn wheelbase(&self) -> f64 {
         self.front_axle_x - self.rear_axle_x
