@@ -305,11 +305,17 @@ impl Chassis {
         self.tyre(u * cos_d + vf * sin_d, -u * sin_d + vf * cos_d, self.load_front)
     }
 
-    /// Tyre forces for body velocity (u, v at the CG), yaw rate r, steering (sin δ, cos δ)
-    /// and drive force `drive` (N, before the grip limit), with the front and rear secant
-    /// gains.
-    fn wrench(&self, u: f64, v: f64, r: f64, (sin_d, cos_d): (f64, f64), drive: f64) -> (Wrench, f64, f64) {
-        let (fy_front, gain_front) = self.front_tyre(u, v, r, (sin_d, cos_d));
+    /// Tyre forces for body velocity (u, v at the CG), yaw rate r, steering (sin δ, cos δ),
+    /// the front tyre's force and gain `front` ([`Self::front_tyre`] of the same state: the
+    /// motor has needed it already) and drive force `drive` (N, before the grip limit), with
+    /// the front and rear secant gains.
+    fn wrench(
+        &self,
+        (u, v, r): (f64, f64, f64),
+        (sin_d, cos_d): (f64, f64),
+        (fy_front, gain_front): (f64, f64),
+        drive: f64,
+    ) -> (Wrench, f64, f64) {
         let (fy_rear, gain_rear) = self.tyre(u, v - self.b * r, self.load_rear);
         let (fx_f, fy_f) = friction_circle(drive * self.front_share, fy_front, self.mu * self.load_front);
         let (fx_r, fy_r) = friction_circle(drive * (1.0 - self.front_share), fy_rear, self.mu * self.load_rear);
@@ -350,12 +356,12 @@ pub(super) fn advance(car: &mut CarState, params: &CarParams, steering_cmd: f64,
         // The motor: the drive force that makes u follow the lag, also paying for the
         // front tyre's drag component (−F_yf sin δ).
         let u_target = u0 + (speed_cmd - u0) * a_speed;
-        let drive = (m * (u_target - u) / h + ch.front_tyre(u, v, r, sc).0 * sc.0)
-            / (ch.front_share * sc.1 + 1.0 - ch.front_share);
+        let front = ch.front_tyre(u, v, r, sc);
+        let drive = (m * (u_target - u) / h + front.0 * sc.0) / (ch.front_share * sc.1 + 1.0 - ch.front_share);
         // Linearly implicit Euler on (v, r), (I − hJ)·Δ = h·f, with J from the tyres'
         // secant gains g (F = −g·across): J is negative semi-definite, det(I − hJ) ≥ 1, and
         // a sliding tyre cannot overshoot zero slip however large the step.
-        let (w, g_f, g_r) = ch.wrench(u, v, r, sc, drive);
+        let (w, g_f, g_r) = ch.wrench((u, v, r), sc, front, drive);
         let (scrub, g_s) = ch.scrub_moment(u, r);
         let gf = g_f * sc.1 * sc.1;
         let (a, b) = (ch.a, ch.b);
