@@ -301,14 +301,29 @@ impl TrackLine {
         (i.min(self.pts.len() - 2), s)
     }
 
-    /// The point at arc length `s`, wrapping around the loop.
-    pub fn point_at(&self, s: f64) -> Vec2 {
+    /// The segment at arc length `s` (wrapping) and the fraction of it that `s` lies along,
+    /// in [0, 1) (0 on a zero-length segment). The borders' rows correspond to the
+    /// centreline's, so the same segment and fraction of a border give the cross-section.
+    pub(super) fn segment_fraction(&self, s: f64) -> (usize, f64) {
         let (i, s) = self.segment_at(s);
         let seg_len = self.cum[i + 1] - self.cum[i];
-        if seg_len == 0.0 {
+        (
+            i,
+            if seg_len > 0.0 {
+                (s - self.cum[i]) / seg_len
+            } else {
+                0.0
+            },
+        )
+    }
+
+    /// The point at arc length `s`, wrapping around the loop.
+    pub fn point_at(&self, s: f64) -> Vec2 {
+        let (i, f) = self.segment_fraction(s);
+        if f == 0.0 {
             return self.pts[i];
         }
-        self.pts[i].lerp(self.pts[i + 1], (s - self.cum[i]) / seg_len)
+        self.pts[i].lerp(self.pts[i + 1], f)
     }
 
     /// Unit direction of travel at arc length `s`: the direction of its segment, skipping

@@ -245,9 +245,7 @@ impl RacingLine {
 
     fn from_points(track: &Track, pts: Vec<Vec2>, opts: &RacingLineOptions) -> RacingLine {
         let n = pts.len();
-        let curvature: Vec<f64> = (0..n)
-            .map(|i| menger(pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]))
-            .collect();
+        let curvature = loop_curvatures(&pts);
         // ds[i]: from point i to point i + 1 (the last closes the loop).
         let ds: Vec<f64> = (0..n).map(|i| pts[i].dist(pts[(i + 1) % n])).collect();
         let (speed, lap_time) = speed_profile(&curvature, &ds, opts);
@@ -325,7 +323,7 @@ fn section_count(track: &Track, opts: &RacingLineOptions) -> usize {
 fn sections(track: &Track, opts: &RacingLineOptions) -> Result<(Vec<Section>, Vec<f64>), RacingLineError> {
     let n = section_count(track, opts);
     let (c, inner, outer) = (track.center(), track.inner_border(), track.outer_border());
-    let (cp, ip, op, cum) = (c.points(), inner.points(), outer.points(), c.cumulative());
+    let (cp, ip, op) = (c.points(), inner.points(), outer.points());
     let mut out = Vec::with_capacity(n);
     let mut centre_t = Vec::with_capacity(n);
     let mut narrowest = f64::INFINITY;
@@ -334,9 +332,7 @@ fn sections(track: &Track, opts: &RacingLineOptions) -> Result<(Vec<Section>, Ve
         let s = j as f64 * c.length() / n as f64;
         // The rows' centre, inner and outer points correspond, so the same fraction of the
         // same row interval gives a section whose ends lie on both border polylines.
-        let k = cum.partition_point(|&v| v <= s).saturating_sub(1).min(cp.len() - 2);
-        let seg = cum[k + 1] - cum[k];
-        let f = if seg > 0.0 { (s - cum[k]) / seg } else { 0.0 };
+        let (k, f) = c.segment_fraction(s);
         let (a, b) = (ip[k].lerp(ip[k + 1], f), op[k].lerp(op[k + 1], f));
         let centre = cp[k].lerp(cp[k + 1], f);
         let w = b - a;
@@ -438,13 +434,18 @@ const OMEGA: f64 = 1.6;
 /// that a pathological road cannot make the command hang.
 const MAX_SWEEPS: usize = 20_000;
 
-/// The objective: Σ κ_i² over the closed polyline `pts`, κ_i the Menger curvature of point i
-/// and its two neighbours, 1/m².
-fn curvature_cost(pts: &[Vec2]) -> f64 {
+/// κ_i of every point of the closed polyline `pts`: the Menger curvature of point i and its
+/// two neighbours, 1/m.
+fn loop_curvatures(pts: &[Vec2]) -> Vec<f64> {
     let n = pts.len();
     (0..n)
-        .map(|i| menger(pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]).powi(2))
-        .sum()
+        .map(|i| menger(pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]))
+        .collect()
+}
+
+/// The objective: Σ κ_i² over the closed polyline `pts` ([`loop_curvatures`]), 1/m².
+fn curvature_cost(pts: &[Vec2]) -> f64 {
+    loop_curvatures(pts).iter().map(|k| k * k).sum()
 }
 
 /// The minimum-curvature line: the lanes `lane[i] ∈ [lo_i, hi_i]` that minimise Σ κ_i²
@@ -549,7 +550,7 @@ fn polish(sections: &[Section], lane: &mut [f64]) {
     let mut cost = curvature_cost(&pts);
     for _ in 0..MAX_NEWTON {
         // jac[i][c]: ∂κ_i / ∂lane[i + c − 1].
-        let kappa: Vec<f64> = (0..n).map(|i| menger(pts[at(i, -1)], pts[i], pts[at(i, 1)])).collect();
+        let kappa = loop_curvatures(&pts);
         let jac: Vec<[f64; 3]> = (0..n)
             .map(|i| {
                 let mut row = [0.0; 3];
