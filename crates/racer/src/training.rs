@@ -356,6 +356,8 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         venv.tap_env(0, live.clone());
         Box::new(venv)
     };
+    // Kept for the warm start's evaluation at the end (`final_checkpoint = "best"`).
+    let warm_eval_shared = eval_shared.clone();
     let mut make_eval_env = eval_shared
         .map(|es| move || -> Box<dyn VectorEnv> { Box::new(evaluation_env(es.clone(), &eval_protocol, exp.threads)) });
     // The newest checkpoint on disk: the resumed one, the warm start's iter_000000, or none.
@@ -418,7 +420,32 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         FinalCheckpoint::Best => {
             let progress = Progress::read(&dir.join("progress.csv"))?;
             let checkpoints = racer_rl::checkpoint::all_in(&ckdir)?;
-            let (iteration, eval_progress, ck) = best_checkpoint(&progress, &checkpoints).with_context(|| {
+            // The warm start competes too, on the same episodes: a stage whose training made
+            // the agent worse than it came (seed 2's tt_vegas of the recommended recipe, 1.00
+            // → 0.10 on Vegas_track) hands on what it was given rather than its least bad
+            // checkpoint. It is evaluated here, once, rather than before the first iteration,
+            // so that a resumed stage needs no record of it.
+            let warm = match (&warm_eval_shared, checkpoints.iter().find(|(it, _)| *it == 0)) {
+                (Some(es), Some((_, ck))) => {
+                    let p = racer_rl::checkpoint::LoadedPolicy::load(ck, None)
+                        .with_context(|| format!("loading the warm start {}", ck.display()))?;
+                    let mut env = evaluation_env(es.clone(), &eval_protocol, exp.threads);
+                    let ev = racer_rl::evaluate(&p.policy, p.device, &mut env, exp.eval_episodes, eval_seed, true)
+                        .with_context(|| format!("{}: evaluating the warm start", exp.name))?;
+                    let prog = ev
+                        .metric_means
+                        .iter()
+                        .find(|(k, _)| k == "progress")
+                        .map_or(0.0, |(_, v)| *v);
+                    println!(
+                        "{}: warm start (iteration 0): evaluation progress {prog:.1} %",
+                        exp.name
+                    );
+                    Some((0, prog, ck.clone()))
+                }
+                _ => None,
+            };
+            let (iteration, eval_progress, ck) = best_checkpoint(&progress, &checkpoints, warm).with_context(|| {
                 format!(
                     "{}: final_checkpoint = \"best\", but no checkpoint in {} has a training-time evaluation \
                      ({EVAL_PROGRESS} in {})",
@@ -444,12 +471,18 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
 const EVAL_PROGRESS: &str = "eval/progress_mean";
 
 /// The checkpoint whose iteration's training-time evaluation had the highest mean
-/// progress, ties to the later one, as `(iteration, progress, path)`; checkpoints without an
-/// evaluation at their iteration (the warm start's `iter_000000`) are not candidates.
-fn best_checkpoint(progress: &Progress, checkpoints: &[(u64, PathBuf)]) -> Option<(u64, f64, PathBuf)> {
+/// progress, ties to the later one, as `(iteration, progress, path)`. Checkpoints without an
+/// evaluation row at their iteration are not candidates; `warm_start`, the warm start's
+/// `iter_000000` with its evaluation, is one (it loses every tie, being the earliest).
+fn best_checkpoint(
+    progress: &Progress,
+    checkpoints: &[(u64, PathBuf)],
+    warm_start: Option<(u64, f64, PathBuf)>,
+) -> Option<(u64, f64, PathBuf)> {
     checkpoints
         .iter()
         .filter_map(|(it, ck)| Some((*it, progress.at_iteration(EVAL_PROGRESS, *it)?, ck.clone())))
+        .chain(warm_start)
         .max_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
 }
 
@@ -485,17 +518,32 @@ mod tests {
             (45, None),
             (50, Some(77.8)),
         ]);
-        let (it, p, ck) = best_checkpoint(&evals, &checkpoints(&[0, 10, 20, 30, 40, 50])).unwrap();
+        let (it, p, ck) = best_checkpoint(&evals, &checkpoints(&[0, 10, 20, 30, 40, 50]), None).unwrap();
         assert_eq!((it, p), (40, 100.0));
         assert_eq!(ck, PathBuf::from("iter_000040.json"));
         // A higher evaluation at an iteration without a checkpoint is not a candidate, nor
         // is a checkpoint without an evaluation (the warm start's iteration 0, iteration 25).
         let evals = progress(&[(5, Some(100.0)), (10, Some(60.0)), (20, Some(90.0)), (25, None)]);
-        let (it, ..) = best_checkpoint(&evals, &checkpoints(&[0, 10, 20, 25])).unwrap();
+        let (it, ..) = best_checkpoint(&evals, &checkpoints(&[0, 10, 20, 25]), None).unwrap();
         assert_eq!(it, 20);
-        assert!(best_checkpoint(&evals, &checkpoints(&[0, 25])).is_none());
+        assert!(best_checkpoint(&evals, &checkpoints(&[0, 25]), None).is_none());
         // A log without the evaluation column has no candidate at all.
         let no_eval = Progress::parse("time/iterations,rollout/ep_rew_mean\n10,1.5\n", Path::new("p.csv")).unwrap();
-        assert!(best_checkpoint(&no_eval, &checkpoints(&[10])).is_none());
+        assert!(best_checkpoint(&no_eval, &checkpoints(&[10]), None).is_none());
+    }
+
+    #[test]
+    fn the_warm_start_is_handed_on_only_when_every_trained_checkpoint_evaluates_lower() {
+        let warm = |p: f64| Some((0, p, PathBuf::from("iter_000000.json")));
+        let evals = progress(&[(10, Some(63.8)), (20, Some(90.0))]);
+        let cks = checkpoints(&[0, 10, 20]);
+        let (it, p, ck) = best_checkpoint(&evals, &cks, warm(100.0)).unwrap();
+        assert_eq!((it, p, ck), (0, 100.0, PathBuf::from("iter_000000.json")));
+        // A tie goes to the trained checkpoint, as every tie goes to the later one.
+        assert_eq!(best_checkpoint(&evals, &cks, warm(90.0)).unwrap().0, 20);
+        assert_eq!(best_checkpoint(&evals, &cks, warm(50.0)).unwrap().0, 20);
+        // With no evaluated trained checkpoint the warm start is the only candidate.
+        let none = progress(&[(10, None)]);
+        assert_eq!(best_checkpoint(&none, &checkpoints(&[0, 10]), warm(12.0)).unwrap().0, 0);
     }
 }
