@@ -652,6 +652,21 @@ impl Manifest {
         Ok(out)
     }
 
+    /// `--seed N`: every stage trains with seed N (the training envs' layouts and starts,
+    /// the exploration noise, the minibatch order, a from-scratch network's weights), into
+    /// `out_dir` + `-seedN`, so that the same manifest run with several seeds keeps each run
+    /// apart. The final evaluation's episodes are the same for every seed (their seed is the
+    /// protocol's, not the run's), so the runs' tables compare cell by cell.
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        for e in &mut self.experiments {
+            e.seed = seed;
+        }
+        let mut name = self.out_dir.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+        name.push(format!("-seed{seed}"));
+        self.out_dir.set_file_name(name);
+        self
+    }
+
     /// `--quick`: the same stages, shrunk to finish in minutes (documented in `racer pipeline
     /// --help`): iterations ÷ 50 (at least 2), 4 envs, a 256-step rollout in minibatches of
     /// 64, 80×60 cameras, evaluation every 2 iterations over 2 episodes, checkpoints every
@@ -1052,11 +1067,20 @@ ppo.learning_rate = 1e-3
                 e.ppo.normalize_reward && !e.ppo.clip_value_loss && e.ppo.epochs == 2,
                 "{r}"
             );
-            assert_eq!(e.final_checkpoint, FinalCheckpoint::Best, "{r}");
+            // Part II anneals its learning rate to 0 and hands on its last checkpoint; Part I
+            // keeps a constant rate and hands on its best-evaluated one.
+            let part2 = e.race_type != Some(RaceType::TimeTrial);
+            let pick = if part2 {
+                FinalCheckpoint::Last
+            } else {
+                FinalCheckpoint::Best
+            };
+            assert_eq!(e.final_checkpoint, pick, "{r}");
+            assert_eq!(e.ppo.anneal_lr, part2, "{r}");
             e.final_checkpoint = original.final_checkpoint;
+            e.ppo.anneal_lr = original.ppo.anneal_lr;
             assert!(e.iterations < original.iterations, "{r}");
             total += e.iterations;
-            let part2 = e.race_type != Some(RaceType::TimeTrial);
             assert_eq!(e.env.reward_function.ends_with("avoid_by_lane.py"), part2, "{r}");
             if part2 {
                 assert_eq!(e.ppo.learning_rate, 2.0 * original.ppo.learning_rate, "{r}");
@@ -1073,32 +1097,23 @@ ppo.learning_rate = 1e-3
             e.init_from.clone_from(&original.init_from);
             assert_eq!(&e, original, "{r} against paper.toml's {p}");
         }
-        // About 3.3 times fewer iterations than the paper's 700, each about half the update.
-        assert_eq!(total, 210);
+        // 2.4 times fewer iterations than the paper's 700, each about half the update.
+        assert_eq!(total, 290);
     }
 
     #[test]
-    fn recommended_seeds_toml_repeats_part_two_with_only_the_seed_changed() {
-        let seeds = manifest_from_a_stand_in("recommended_seeds.toml", "runs/recommended/tt_vegas");
+    fn with_seed_changes_every_stages_seed_and_the_out_dir_only() {
         let rec = shipped_manifest("recommended.toml");
-        let mut seen = Vec::new();
-        for mut e in seeds.experiments.clone() {
-            let stage = if e.race_type == Some(RaceType::ObjectAvoidance) {
-                "oa"
-            } else {
-                "h2b"
-            };
-            let original = rec.get(stage).unwrap();
-            assert_eq!(e.name, format!("{stage}_seed{}", e.seed));
-            seen.push((stage, e.seed));
-            e.seed = original.seed;
-            e.name.clone_from(&original.name);
-            e.init_from.clone_from(&original.init_from);
-            assert_eq!(&e, original, "{stage}");
+        let seeded = rec.clone().with_seed(7);
+        assert_eq!(seeded.out_dir, rec.out_dir.with_file_name("recommended-seed7"));
+        assert_eq!(seeded.final_eval_seed, rec.final_eval_seed);
+        assert_eq!(seeded.experiments.len(), rec.experiments.len());
+        for (a, b) in seeded.experiments.iter().zip(&rec.experiments) {
+            assert_eq!(a.seed, 7, "{}", a.name);
+            let mut a = a.clone();
+            a.seed = b.seed;
+            assert_eq!(&a, b);
         }
-        seen.sort();
-        assert_eq!(seen, [("h2b", 1), ("h2b", 2), ("oa", 1), ("oa", 2)]);
-        assert_eq!(rec.get("oa").unwrap().seed, 0);
     }
 
     #[test]

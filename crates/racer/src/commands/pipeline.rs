@@ -32,6 +32,10 @@ pub struct PipelineArgs {
     /// episodes per cell, out_dir + "-quick". configs/quick.toml is the same, spelled out.
     #[arg(long)]
     quick: bool,
+    /// Train every stage with this seed instead of the manifest's, into out_dir + "-seedN"
+    /// (the final evaluation's episodes stay the same, so seeds compare cell by cell).
+    #[arg(long)]
+    seed: Option<u64>,
     /// Skip the final evaluation.
     #[arg(long)]
     no_eval: bool,
@@ -94,6 +98,9 @@ pub fn plan(m: &Manifest) -> Vec<PlannedCell> {
 
 pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
     let mut m = Manifest::from_file(&args.manifest)?;
+    if let Some(seed) = args.seed {
+        m = m.with_seed(seed);
+    }
     if args.quick {
         m = m.quick();
     }
@@ -114,6 +121,9 @@ fn run_manifest(args: &PipelineArgs, m: &Manifest, out: &Path) -> anyhow::Result
     let mut text = m.text.clone();
     if args.quick {
         text.push_str("\n# Run with --quick (see `racer pipeline --help`).\n");
+    }
+    if let Some(seed) = args.seed {
+        text.push_str(&format!("\n# Run with --seed {seed}: every stage's seed is {seed}.\n"));
     }
     crate::files::write_atomic(&out.join("manifest.toml"), text.as_bytes())?;
     let mut finals: Vec<(String, PathBuf)> = Vec::new();
