@@ -1067,18 +1067,26 @@ ppo.learning_rate = 1e-3
                 e.ppo.normalize_reward && !e.ppo.clip_value_loss && e.ppo.epochs == 2,
                 "{r}"
             );
-            // Part II anneals its learning rate to 0 and hands on its last checkpoint; Part I
-            // keeps a constant rate and hands on its best-evaluated one.
-            let part2 = e.race_type != Some(RaceType::TimeTrial);
-            let pick = if part2 {
+            // Head-to-bot anneals its learning rate to 0 and hands on its last checkpoint;
+            // every other stage keeps a constant rate and hands on its best-evaluated one,
+            // object avoidance judged on 20 training-time episodes instead of 10.
+            let h2b = r == "h2b";
+            let pick = if h2b {
                 FinalCheckpoint::Last
             } else {
                 FinalCheckpoint::Best
             };
             assert_eq!(e.final_checkpoint, pick, "{r}");
-            assert_eq!(e.ppo.anneal_lr, part2, "{r}");
+            assert_eq!(e.ppo.anneal_lr, h2b, "{r}");
+            assert_eq!(
+                e.eval_episodes,
+                if r == "oa" { 20 } else { original.eval_episodes },
+                "{r}"
+            );
             e.final_checkpoint = original.final_checkpoint;
             e.ppo.anneal_lr = original.ppo.anneal_lr;
+            e.eval_episodes = original.eval_episodes;
+            let part2 = e.race_type != Some(RaceType::TimeTrial);
             assert!(e.iterations < original.iterations, "{r}");
             total += e.iterations;
             assert_eq!(e.env.reward_function.ends_with("avoid_by_lane.py"), part2, "{r}");
