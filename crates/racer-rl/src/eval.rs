@@ -123,6 +123,11 @@ impl EvalStats {
         }
     }
 
+    /// The mean of episode metric `name` (`progress`, `completed`, …), if the env reports it.
+    pub fn metric_mean(&self, name: &str) -> Option<f64> {
+        self.metric_means.iter().find(|(k, _)| k == name).map(|(_, v)| *v)
+    }
+
     /// `eval/*` scalars for the metrics log (SB3's `eval/mean_reward`, `eval/mean_ep_length`,
     /// plus the paper's progress and completion figures when the env reports progress).
     pub fn scalars(&self) -> Vec<(String, f64)> {

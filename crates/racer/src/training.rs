@@ -356,8 +356,6 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         venv.tap_env(0, live.clone());
         Box::new(venv)
     };
-    // Kept for the warm start's evaluation at the end (`final_checkpoint = "best"`).
-    let warm_eval_shared = eval_shared.clone();
     let mut make_eval_env = eval_shared
         .map(|es| move || -> Box<dyn VectorEnv> { Box::new(evaluation_env(es.clone(), &eval_protocol, exp.threads)) });
     // The newest checkpoint on disk: the resumed one, the warm start's iter_000000, or none.
@@ -372,9 +370,7 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         &mut last_ck,
         |r| {
             let stats = r.stats;
-            let eval_prog = r
-                .eval
-                .and_then(|ev| ev.metric_means.iter().find(|(k, _)| k == "progress").map(|(_, v)| *v));
+            let eval_prog = r.eval.and_then(|ev| ev.metric_mean("progress"));
             last_eval = eval_prog.or(last_eval);
             let race = |k: &str| stats.race.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
             let rew = stats.ep_rew_mean.map_or("-".into(), |r| format!("{r:.1}"));
@@ -424,19 +420,19 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
             // the agent worse than it came (seed 2's tt_vegas of the recommended recipe, 1.00
             // → 0.10 on Vegas_track) hands on what it was given rather than its least bad
             // checkpoint. It is evaluated here, once, rather than before the first iteration,
-            // so that a resumed stage needs no record of it.
-            let warm = match (&warm_eval_shared, checkpoints.iter().find(|(it, _)| *it == 0)) {
-                (Some(es), Some((_, ck))) => {
+            // so that a resumed stage needs no record of it; not at all when a trained
+            // checkpoint evaluated at 100 %, which it could only tie (and a tie goes to the
+            // later checkpoint).
+            let trained_best = best_checkpoint(&progress, &checkpoints, None).map(|b| b.1);
+            let warm_start = checkpoints.iter().find(|(it, _)| *it == 0);
+            let warm = match (make_eval_env.as_mut(), warm_start) {
+                (Some(make_eval), Some((_, ck))) if trained_best.is_none_or(|p| p < 100.0) => {
                     let p = racer_rl::checkpoint::LoadedPolicy::load(ck, None)
                         .with_context(|| format!("loading the warm start {}", ck.display()))?;
-                    let mut env = evaluation_env(es.clone(), &eval_protocol, exp.threads);
-                    let ev = racer_rl::evaluate(&p.policy, p.device, &mut env, exp.eval_episodes, eval_seed, true)
+                    let mut env = make_eval();
+                    let ev = racer_rl::evaluate(&p.policy, p.device, env.as_mut(), exp.eval_episodes, eval_seed, true)
                         .with_context(|| format!("{}: evaluating the warm start", exp.name))?;
-                    let prog = ev
-                        .metric_means
-                        .iter()
-                        .find(|(k, _)| k == "progress")
-                        .map_or(0.0, |(_, v)| *v);
+                    let prog = ev.metric_mean("progress").unwrap_or(0.0);
                     println!(
                         "{}: warm start (iteration 0): evaluation progress {prog:.1} %",
                         exp.name

@@ -442,30 +442,33 @@ fn final_checkpoint_best_hands_on_the_best_evaluated_checkpoint() {
         std::fs::read(out.join("second/checkpoints/iter_000000.safetensors")).unwrap(),
         std::fs::read(out.join(format!("first/checkpoints/iter_{:06}.safetensors", best.0))).unwrap()
     );
-    // The second stage's warm start is evaluated on the same episodes and competes: it is
-    // handed on when it evaluates above every trained checkpoint (the printout has one
-    // decimal, so a near-tie is not judged).
-    let warm: f64 = stdout
-        .lines()
-        .find_map(|l| {
-            l.strip_prefix("second: warm start (iteration 0): evaluation progress ")?
-                .strip_suffix(" %")?
-                .parse()
-                .ok()
-        })
-        .unwrap_or_else(|| panic!("no warm-start evaluation in {stdout}"));
+    // The second stage's warm start competes, evaluated on the same episodes unless a
+    // trained checkpoint evaluated at 100 % (which it could only tie): it is handed on
+    // exactly when it evaluates above every trained checkpoint. The printout has one
+    // decimal, so each direction allows its rounding.
+    let warm: Option<f64> = stdout.lines().find_map(|l| {
+        l.strip_prefix("second: warm start (iteration 0): evaluation progress ")?
+            .strip_suffix(" %")?
+            .parse()
+            .ok()
+    });
     let trained = eval_progress(&out.join("second/progress.csv"))
         .into_iter()
         .reduce(|a, b| if b.1 >= a.1 { b } else { a })
         .unwrap();
     let done = std::fs::read_to_string(out.join("second/DONE")).unwrap();
-    if warm > trained.1 + 0.1 {
-        assert!(done.trim().ends_with("iter_000000.json"), "{done} {warm} {trained:?}");
-    } else if warm < trained.1 - 0.1 {
-        assert!(
-            done.trim().ends_with(&format!("iter_{:06}.json", trained.0)),
-            "{done} {warm} {trained:?}"
-        );
+    match warm {
+        None => assert!(trained.1 >= 100.0, "no warm-start evaluation in {stdout}"),
+        Some(w) if done.trim().ends_with("iter_000000.json") => {
+            assert!(w + 0.05 > trained.1, "{done} {w} {trained:?}")
+        }
+        Some(w) => {
+            assert!(
+                done.trim().ends_with(&format!("iter_{:06}.json", trained.0)),
+                "{done} {w} {trained:?}"
+            );
+            assert!(w <= trained.1 + 0.05, "{done} {w} {trained:?}");
+        }
     }
     let _ = std::fs::remove_dir_all(&root);
 }
