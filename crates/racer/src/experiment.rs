@@ -661,10 +661,15 @@ impl Manifest {
         for e in &mut self.experiments {
             e.seed = seed;
         }
-        let mut name = self.out_dir.file_name().map(|n| n.to_os_string()).unwrap_or_default();
-        name.push(format!("-seed{seed}"));
-        self.out_dir.set_file_name(name);
+        self.suffix_out_dir(&format!("-seed{seed}"));
         self
+    }
+
+    /// Appends `suffix` to `out_dir`'s last component (`runs/recommended` → `runs/recommended-seed1`).
+    fn suffix_out_dir(&mut self, suffix: &str) {
+        let mut name = self.out_dir.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+        name.push(suffix);
+        self.out_dir.set_file_name(name);
     }
 
     /// `--quick`: the same stages, shrunk to finish in minutes (documented in `racer pipeline
@@ -685,9 +690,7 @@ impl Manifest {
             e.checkpoint_interval = 2;
         }
         self.final_eval_episodes = 5;
-        let mut name = self.out_dir.file_name().map(|n| n.to_os_string()).unwrap_or_default();
-        name.push("-quick");
-        self.out_dir.set_file_name(name);
+        self.suffix_out_dir("-quick");
         self
     }
 }

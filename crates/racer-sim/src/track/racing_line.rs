@@ -245,7 +245,7 @@ impl RacingLine {
 
     fn from_points(track: &Track, pts: Vec<Vec2>, opts: &RacingLineOptions) -> RacingLine {
         let n = pts.len();
-        let curvature = loop_curvatures(&pts);
+        let curvature: Vec<f64> = loop_curvatures(&pts).collect();
         // ds[i]: from point i to point i + 1 (the last closes the loop).
         let ds: Vec<f64> = (0..n).map(|i| pts[i].dist(pts[(i + 1) % n])).collect();
         let (speed, lap_time) = speed_profile(&curvature, &ds, opts);
@@ -436,16 +436,15 @@ const MAX_SWEEPS: usize = 20_000;
 
 /// κ_i of every point of the closed polyline `pts`: the Menger curvature of point i and its
 /// two neighbours, 1/m.
-fn loop_curvatures(pts: &[Vec2]) -> Vec<f64> {
+fn loop_curvatures(pts: &[Vec2]) -> impl Iterator<Item = f64> + '_ {
     let n = pts.len();
-    (0..n)
-        .map(|i| menger(pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]))
-        .collect()
+    (0..n).map(move |i| menger(pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]))
 }
 
-/// The objective: Σ κ_i² over the closed polyline `pts` ([`loop_curvatures`]), 1/m².
+/// The objective: Σ κ_i² over the closed polyline `pts` ([`loop_curvatures`]), 1/m²; the
+/// line search evaluates it per trial step, so it allocates nothing.
 fn curvature_cost(pts: &[Vec2]) -> f64 {
-    loop_curvatures(pts).iter().map(|k| k * k).sum()
+    loop_curvatures(pts).map(|k| k * k).sum()
 }
 
 /// The minimum-curvature line: the lanes `lane[i] ∈ [lo_i, hi_i]` that minimise Σ κ_i²
@@ -550,7 +549,7 @@ fn polish(sections: &[Section], lane: &mut [f64]) {
     let mut cost = curvature_cost(&pts);
     for _ in 0..MAX_NEWTON {
         // jac[i][c]: ∂κ_i / ∂lane[i + c − 1].
-        let kappa = loop_curvatures(&pts);
+        let kappa: Vec<f64> = loop_curvatures(&pts).collect();
         let jac: Vec<[f64; 3]> = (0..n)
             .map(|i| {
                 let mut row = [0.0; 3];
