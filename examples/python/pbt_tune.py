@@ -9,7 +9,8 @@ et al. (2017), the future work the paper names.
 
 The same script runs on one machine (`ray.init()`) or, unchanged, on a Ray cluster:
 start the head with `ray start --head`, each worker with `ray start --address=HEAD:6379`
-(every node needs racer installed: `pip install "racer-deepracer[train]"`), then run this
+(every node needs racer installed: `pip install "racer-deepracer[train]"`, and the cluster's
+token from `ray get-auth-token --generate` in ~/.ray/auth_token), then run this
 script on the head with `RAY_ADDRESS=auto` (`ray.init()` then connects to the cluster) and a
 `--storage` every node can reach. Each result row names the node that ran it (`node_id`)
 and, after a checkpoint was loaded, which trial and node wrote it (`loaded_from`), so a run
