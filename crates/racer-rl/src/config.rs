@@ -37,7 +37,12 @@ pub struct PpoConfig {
     /// Anneal the learning rate linearly to 0 over `total_iterations` (false: the paper keeps
     /// it constant).
     pub anneal_lr: bool,
-    /// Iterations in the run, used by `anneal_lr` (200, the paper's first experiment).
+    /// Anneal the entropy coefficient linearly from `ent_coef` to 0 over `total_iterations`,
+    /// on the same schedule as `anneal_lr` (false: the paper keeps it constant). RLlib's
+    /// `entropy_coeff_schedule` in its simplest form: explore early, sharpen the policy late.
+    pub anneal_ent: bool,
+    /// Iterations in the run, used by `anneal_lr` and `anneal_ent` (200, the paper's first
+    /// experiment).
     pub total_iterations: u64,
     /// Stop an iteration's epochs early when the last minibatch's approx KL exceeds this
     /// (CleanRL's check, after each epoch). Default `Some(0.05)`, the paper's value; `None`
@@ -68,6 +73,7 @@ impl Default for PpoConfig {
             learning_rate: 3e-4,
             adam_eps: 1e-5,
             anneal_lr: false,
+            anneal_ent: false,
             total_iterations: 200,
             target_kl: Some(0.05),
             normalize_advantage: true,
@@ -90,6 +96,30 @@ pub struct TrainerConfig {
 }
 
 impl PpoConfig {
+    /// The share of an annealed value left at (0-based) `iteration`: CleanRL's
+    /// `1 − (iteration − 1)/num_iterations`, 1 at the first iteration, 0 from `total_iterations` on.
+    pub fn anneal_fraction(&self, iteration: u64) -> f64 {
+        (1.0 - iteration as f64 / self.total_iterations.max(1) as f64).max(0.0)
+    }
+
+    /// The learning rate of (0-based) `iteration`: `learning_rate`, annealed if `anneal_lr`.
+    pub fn learning_rate_at(&self, iteration: u64) -> f64 {
+        if self.anneal_lr {
+            self.learning_rate * self.anneal_fraction(iteration)
+        } else {
+            self.learning_rate
+        }
+    }
+
+    /// The entropy coefficient of (0-based) `iteration`: `ent_coef`, annealed if `anneal_ent`.
+    pub fn ent_coef_at(&self, iteration: u64) -> f64 {
+        if self.anneal_ent {
+            self.ent_coef * self.anneal_fraction(iteration)
+        } else {
+            self.ent_coef
+        }
+    }
+
     /// Checks every value against the range PPO can train with; the error names the key
     /// (`ppo.learning_rate`), the value and the valid range. The bounds are generous (10–1000×
     /// the usual values) and exist to catch typos such as `learning_rate = 1e30`, which would
@@ -173,5 +203,29 @@ impl PpoConfig {
             return bad("stats_window", self.stats_window, "at least 1 (SB3 uses 100)");
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn annealed_values_fall_linearly_to_zero_at_the_runs_end_and_constant_ones_do_not() {
+        let mut c = PpoConfig {
+            total_iterations: 4,
+            learning_rate: 4e-4,
+            ent_coef: 0.02,
+            ..PpoConfig::default()
+        };
+        assert_eq!((c.learning_rate_at(3), c.ent_coef_at(3)), (4e-4, 0.02));
+        c.anneal_ent = true;
+        for (i, want) in [0.02, 0.015, 0.01, 0.005, 0.0, 0.0].into_iter().enumerate() {
+            assert!((c.ent_coef_at(i as u64) - want).abs() < 1e-15, "iteration {i}");
+        }
+        // Each schedule has its own switch.
+        assert_eq!(c.learning_rate_at(2), 4e-4);
+        c.anneal_lr = true;
+        assert!((c.learning_rate_at(1) - 3e-4).abs() < 1e-18);
     }
 }

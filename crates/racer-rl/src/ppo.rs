@@ -168,13 +168,8 @@ impl Trainer {
             }
         }
 
-        // Anneal the learning rate (CleanRL: frac = 1 − (iteration − 1)/num_iterations).
-        if cfg.anneal_lr {
-            let frac = 1.0 - (self.iteration as f64 / cfg.total_iterations.max(1) as f64);
-            self.optimizer.lr = cfg.learning_rate * frac.max(0.0);
-        } else {
-            self.optimizer.lr = cfg.learning_rate;
-        }
+        self.optimizer.lr = cfg.learning_rate_at(self.iteration);
+        let ent_coef = cfg.ent_coef_at(self.iteration);
 
         let t0 = Instant::now();
         let rollout = self.collect_rollout(env)?;
@@ -227,6 +222,7 @@ impl Trainer {
             mean,
             explained_variance,
             learning_rate: self.optimizer.lr,
+            ent_coef,
             n_updates: steps.len(),
             epochs_run,
             std,
@@ -466,6 +462,7 @@ impl Trainer {
     /// update loop). Returns every gradient step's stats and the epochs run.
     fn update(&mut self, b: &RolloutBatch) -> Result<(Vec<GradStepStats>, usize), RlError> {
         let cfg = &self.config.ppo;
+        let ent_coef = cfg.ent_coef_at(self.iteration);
         let batch_size = b.log_probs.size()[0] as usize;
         let recurrent = b.initial_memory.is_some();
         // Feed-forward: shuffled rows. Recurrent: shuffled envs, each minibatch whole env
@@ -542,7 +539,7 @@ impl Trainer {
                     v_clip,
                 );
                 let entropy_loss = entropy.mean(Kind::Float);
-                let loss = &pg_loss - &entropy_loss * cfg.ent_coef + &v_loss * cfg.vf_coef;
+                let loss = &pg_loss - &entropy_loss * ent_coef + &v_loss * cfg.vf_coef;
                 let stats = GradStepStats {
                     policy_gradient_loss: pg_loss.double_value(&[]),
                     value_loss: v_loss.double_value(&[]),

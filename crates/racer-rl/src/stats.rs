@@ -44,6 +44,8 @@ pub struct IterationStats {
     pub mean: GradStepStats,
     pub explained_variance: f64,
     pub learning_rate: f64,
+    /// The entropy coefficient the update used (`ppo.ent_coef`, annealed if `ppo.anneal_ent`).
+    pub ent_coef: f64,
     /// Gradient steps taken and epochs run (fewer than `epochs` after a KL early stop).
     pub n_updates: usize,
     pub epochs_run: usize,
@@ -77,6 +79,7 @@ impl IterationStats {
         put("train/grad_norm", self.mean.grad_norm);
         put("train/explained_variance", self.explained_variance);
         put("train/learning_rate", self.learning_rate);
+        put("train/ent_coef", self.ent_coef);
         put("train/n_updates", self.n_updates as f64);
         put("train/epochs", self.epochs_run as f64);
         if let Some(s) = self.std {

@@ -258,6 +258,7 @@ fn a_resume_refuses_other_settings_by_name_but_takes_new_iterations() {
     let mut env = CartPole::new(4);
     let mut cfg = small_config(3);
     cfg.ppo.anneal_lr = true;
+    cfg.ppo.anneal_ent = true;
     cfg.ppo.total_iterations = 2;
     let mut a = Trainer::new(cfg.clone(), env.observation_spec(), env.action_spec()).unwrap();
     a.train_iteration(&mut env).unwrap();
@@ -284,13 +285,13 @@ fn a_resume_refuses_other_settings_by_name_but_takes_new_iterations() {
     let mut b = Trainer::resume_as(&json, &longer).unwrap();
     assert_eq!(b.config().ppo.total_iterations, 4);
     let stats = b.train_iteration(&mut env).unwrap();
-    let lr = stats
-        .scalars()
-        .into_iter()
-        .find(|(k, _)| k == "train/learning_rate")
-        .map(|(_, v)| v);
-    // CleanRL's schedule at iteration 2 of 4: 3e-4 · (1 − 1/4).
+    let scalar = |name: &str| stats.scalars().into_iter().find(|(k, _)| k == name).map(|(_, v)| v);
+    // CleanRL's schedule at iteration 2 of 4: 3e-4 · (1 − 1/4), and the entropy coefficient
+    // on the same schedule: 0.01 · (1 − 1/4).
+    let lr = scalar("train/learning_rate");
     assert!((lr.unwrap() - 2.25e-4).abs() < 1e-9, "{lr:?}");
+    let ent = scalar("train/ent_coef");
+    assert!((ent.unwrap() - 7.5e-3).abs() < 1e-12, "{ent:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

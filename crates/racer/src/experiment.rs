@@ -25,7 +25,7 @@
 //! `race_type` sets the obstacle/bot counts and the reward function
 //! ([`EnvConfig::with_race_type`]); keys given explicitly in `[env]`
 //! (`number_of_obstacles`, `object_positions`, `number_of_bot_cars`, `reward_function`) win
-//! over it. `ppo.total_iterations` (used only by `anneal_lr`) is set to `iterations`.
+//! over it. `ppo.total_iterations` (used only by `anneal_lr` and `anneal_ent`) is set to `iterations`.
 //!
 //! A **manifest** lists stages: top-level `out_dir`, `final_eval_episodes` (20),
 //! `final_eval_seed`, `final_eval_max_steps` (100 000), `race_laps` (3: the laps of the

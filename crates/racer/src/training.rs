@@ -254,10 +254,17 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
             let before = racer_rl::checkpoint::read_meta(ck)?.config.ppo.total_iterations;
             let t =
                 Trainer::resume_as(ck, &trainer_config).with_context(|| format!("resuming from {}", ck.display()))?;
-            if before != trainer_config.ppo.total_iterations && trainer_config.ppo.anneal_lr {
+            let ppo = &trainer_config.ppo;
+            let annealed = match (ppo.anneal_lr, ppo.anneal_ent) {
+                (true, true) => Some("the learning rate and the entropy coefficient now anneal"),
+                (true, false) => Some("the learning rate now anneals"),
+                (false, true) => Some("the entropy coefficient now anneals"),
+                (false, false) => None,
+            };
+            if let (true, Some(what)) = (before != ppo.total_iterations, annealed) {
                 println!(
-                    "{}: iterations {} → {}: the learning rate now anneals to 0 at iteration {}",
-                    exp.name, before, trainer_config.ppo.total_iterations, trainer_config.ppo.total_iterations
+                    "{}: iterations {} → {}: {what} to 0 at iteration {}",
+                    exp.name, before, ppo.total_iterations, ppo.total_iterations
                 );
             }
             wall0 = truncate_logs(dir, t.iteration(), t.global_step())?;
