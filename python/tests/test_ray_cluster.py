@@ -10,7 +10,6 @@ must run one env runner on each node. The cluster is stopped at the end whatever
 
 import os
 import pathlib
-import secrets
 import shutil
 import socket
 import subprocess
@@ -40,15 +39,14 @@ def cluster():
     ray_cli = str(pathlib.Path(sys.executable).with_name("ray"))
     # Short: Ray's unix socket paths live under it (at most 107 bytes).
     temp = tempfile.mkdtemp(prefix="rc", dir="/tmp")
-    # Ray 2.61 starts nodes with token authentication and `ray start` refuses to make a token
-    # (every node must share one): the cluster's token, as a user copies it to each machine.
-    # The driver's ray.init below reads it from the same variable. Without this the test
-    # passed only on a machine where an earlier bare ray.init() had left ~/.ray/auth_token.
-    token = pathlib.Path(temp) / "auth_token"
-    token.write_text(secrets.token_hex(32))
-    saved = {k: os.environ.get(k) for k in ("RAY_AUTH_TOKEN_PATH", "RAY_AUTH_TOKEN")}
-    os.environ.pop("RAY_AUTH_TOKEN", None)
-    os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
+    # Ray 2.61 starts nodes with token authentication, and `ray start` refuses to make a token
+    # (every node must share one): make the cluster's token first, as a user does on the head
+    # before copying ~/.ray/auth_token to each machine. Both nodes here read it from the same
+    # home, and so does the driver (ray.init below, and every later test in this process,
+    # whose token loader keeps what it read first). Without this the test passed only where
+    # an earlier bare ray.init() had left ~/.ray/auth_token.
+    made = subprocess.run([ray_cli, "get-auth-token", "--generate"], capture_output=True, text=True, timeout=120)
+    assert made.returncode == 0, f"ray get-auth-token --generate\n{made.stdout[-2000:]}\n{made.stderr[-2000:]}"
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     port, *p = free_ports(9)
     common = ["--node-ip-address", "127.0.0.1", "--num-cpus", "1", "--disable-usage-stats"]
@@ -76,11 +74,6 @@ def cluster():
         finally:
             subprocess.run([ray_cli, "stop", "--force"], capture_output=True, env=env, timeout=120)
             shutil.rmtree(temp, ignore_errors=True)
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
 
 
 def test_a_two_node_cluster_trains_across_nodes(cluster, tmp_path):
