@@ -178,7 +178,7 @@ impl Trainer {
         let (batch, explained_variance) = self.advantages_and_batch(rollout);
 
         let t1 = Instant::now();
-        let (steps, epochs_run) = self.guarded_update(&batch)?;
+        let (steps, epochs_run) = self.guarded_update(&batch, ent_coef)?;
         let update_seconds = t1.elapsed().as_secs_f64();
         self.iteration += 1;
 
@@ -406,11 +406,11 @@ impl Trainer {
 
     /// Step 3: the PPO update, undone as a whole when any loss, gradient or weight turns
     /// non-finite, so the trainer holds the last good weights when the error reaches the
-    /// caller.
-    fn guarded_update(&mut self, batch: &RolloutBatch) -> Result<(Vec<GradStepStats>, usize), RlError> {
+    /// caller. `ent_coef` is the iteration's entropy coefficient (`PpoConfig::ent_coef_at`).
+    fn guarded_update(&mut self, batch: &RolloutBatch, ent_coef: f64) -> Result<(Vec<GradStepStats>, usize), RlError> {
         let before = self.optimizer.snapshot();
         let updated = self
-            .update(batch)
+            .update(batch, ent_coef)
             .and_then(|r| match self.optimizer.first_non_finite_parameter() {
                 None => Ok(r),
                 Some(name) => Err(RlError::NonFinite {
@@ -460,9 +460,8 @@ impl Trainer {
 
     /// `epochs` passes of shuffled minibatches over the rollout (paper Algorithm 1, CleanRL's
     /// update loop). Returns every gradient step's stats and the epochs run.
-    fn update(&mut self, b: &RolloutBatch) -> Result<(Vec<GradStepStats>, usize), RlError> {
+    fn update(&mut self, b: &RolloutBatch, ent_coef: f64) -> Result<(Vec<GradStepStats>, usize), RlError> {
         let cfg = &self.config.ppo;
-        let ent_coef = cfg.ent_coef_at(self.iteration);
         let batch_size = b.log_probs.size()[0] as usize;
         let recurrent = b.initial_memory.is_some();
         // Feed-forward: shuffled rows. Recurrent: shuffled envs, each minibatch whole env

@@ -292,6 +292,14 @@ fn a_resume_refuses_other_settings_by_name_but_takes_new_iterations() {
     assert!((lr.unwrap() - 2.25e-4).abs() < 1e-9, "{lr:?}");
     let ent = scalar("train/ent_coef");
     assert!((ent.unwrap() - 7.5e-3).abs() < 1e-12, "{ent:?}");
+    // ... and the loss of every gradient step was made with it, not with ppo.ent_coef
+    // (loss = pg − c_e·entropy + c_v·value; entropy_loss is −entropy): at an entropy of about
+    // 0.69 nats the two coefficients differ by some 1.7e-3 in the loss.
+    for s in &stats.steps {
+        let with = |c_e: f64| s.policy_gradient_loss + c_e * s.entropy_loss + 0.5 * s.value_loss;
+        assert!((s.loss - with(7.5e-3)).abs() < 2e-4, "{s:?}");
+        assert!((s.loss - with(0.01)).abs() > 1e-3, "{s:?}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
