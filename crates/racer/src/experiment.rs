@@ -1090,11 +1090,19 @@ ppo.learning_rate = 1e-3
             e.ppo.anneal_lr = original.ppo.anneal_lr;
             e.eval_episodes = original.eval_episodes;
             let part2 = e.race_type != Some(RaceType::TimeTrial);
-            assert!(e.iterations < original.iterations, "{r}");
+            // Object avoidance trains longer than the paper's 150 iterations, at four times
+            // Table 5's rate; every other stage is shorter, Part II's at twice the rate.
+            let oa = r == "oa";
+            if oa {
+                assert!(e.iterations > original.iterations, "{r}");
+            } else {
+                assert!(e.iterations < original.iterations, "{r}");
+            }
             total += e.iterations;
             assert_eq!(e.env.reward_function.ends_with("avoid_by_lane.py"), part2, "{r}");
             if part2 {
-                assert_eq!(e.ppo.learning_rate, 2.0 * original.ppo.learning_rate, "{r}");
+                let rate_factor = if oa { 4.0 } else { 2.0 };
+                assert_eq!(e.ppo.learning_rate, rate_factor * original.ppo.learning_rate, "{r}");
                 e.ppo.learning_rate = original.ppo.learning_rate;
                 e.env.reward_function.clone_from(&original.env.reward_function);
             }
@@ -1108,8 +1116,8 @@ ppo.learning_rate = 1e-3
             e.init_from.clone_from(&original.init_from);
             assert_eq!(&e, original, "{r} against paper.toml's {p}");
         }
-        // 2.4 times fewer iterations than the paper's 700, each about half the update.
-        assert_eq!(total, 290);
+        // 2.1 times fewer iterations than the paper's 700, each about half the update.
+        assert_eq!(total, 330);
     }
 
     #[test]
