@@ -204,11 +204,12 @@ fn load_weights(vs: &nn::VarStore, json: &Path, meta: &CheckpointMeta) -> Result
 /// [`Trainer::warm_start`]). Both lists are empty when the two networks are the same.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct WarmStart {
-    /// First-layer weights widened for a longer frame stack: the checkpoint's weights on the
-    /// newest frames, zeros on the older ones.
+    /// First-layer weights widened with zero columns: the encoder's for a longer frame stack
+    /// (the checkpoint's weights on the newest frames, zeros on the older ones), and the
+    /// heads' for a GRU added (zeros on the GRU's state, the checkpoint's weights on the
+    /// encoder's latent). Either way the grown network first acts as the checkpoint's did.
     pub widened: Vec<String>,
-    /// Variables left at their fresh initialisation: the GRU the checkpoint lacks and, since
-    /// they now read the GRU's output rather than the encoder's, the actor and critic heads.
+    /// Variables left at their fresh initialisation: the GRU the checkpoint lacks.
     pub fresh: Vec<String>,
 }
 
@@ -260,7 +261,7 @@ fn fit_weights(
     tch::no_grad(|| {
         for name in names {
             let mut dst = vars[name].shallow_clone();
-            let fresh = memory_added && (name.starts_with("memory.") || reads_latent(name));
+            let fresh = memory_added && name.starts_with("memory.");
             let src = tensors.iter().find(|(n, _)| n == name).map(|(_, t)| t);
             let src = match (fresh, src) {
                 (true, _) => {
@@ -280,13 +281,16 @@ fn fit_weights(
                 continue;
             }
             // A first layer reads every frame of the stack, oldest first: the checkpoint's
-            // frames become the newest ones and the older frames get zero weights, so the
-            // network computes what the checkpoint's did, whatever the older frames hold.
-            let widened = have.len() >= 2
-                && have.len() == want.len()
-                && have[0] == want[0]
-                && have[2..] == want[2..]
-                && have[1] * k_now == want[1] * k_was;
+            // frames become the newest ones and the older frames get zero weights. A head's
+            // first layer reads the GRU's state before the encoder's latent: the state gets
+            // zero weights. Either way the network computes what the checkpoint's did,
+            // whatever the older frames or the GRU hold.
+            let same_rows = have.len() >= 2 && have.len() == want.len() && have[0] == want[0] && have[2..] == want[2..];
+            let widened = same_rows && {
+                let frames_added = have[1] * k_now == want[1] * k_was;
+                let memory_columns = memory_added && reads_latent(name) && want[1] == have[1] + now.gru_hidden;
+                frames_added || memory_columns
+            };
             if !widened {
                 return Err(mismatch(format!(
                     "variable '{name}' has shape {have:?} in the file, {want:?} here"
@@ -455,8 +459,10 @@ impl Trainer {
     /// in two ways, so a feed-forward agent can be the start of a memory one:
     /// - a longer frame stack: each first layer gets the checkpoint's weights on the newest
     ///   frames and zeros on the older ones, so it starts acting exactly as the checkpoint;
-    /// - a GRU added (`gru_hidden > 0` here, 0 in the checkpoint): the encoder loads, the GRU
-    ///   and the heads that read it start fresh.
+    /// - a GRU added (`gru_hidden > 0` here, 0 in the checkpoint): the encoder and heads
+    ///   load, each head's first layer with zero weights on the GRU's state, which it reads
+    ///   beside the encoder's latent; the GRU starts fresh. It too starts acting exactly as
+    ///   the checkpoint, and the GRU's influence grows as those weights train.
     ///
     /// Returns which variables were widened and which left fresh.
     pub fn warm_start(&mut self, json: &Path) -> Result<WarmStart, RlError> {

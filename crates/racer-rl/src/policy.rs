@@ -99,10 +99,12 @@ pub struct PolicyConfig {
     pub precision: Precision,
     /// Memory layout of the camera convolutions: `channels_last` (default) or `plain`.
     pub conv_layout: ConvLayout,
-    /// Width of a GRU between the encoder and the heads: a recurrent policy (0, the default,
-    /// is the paper's feed-forward one). It sees the episode so far, not one frame: how fast a
-    /// bot moves, which way it turns. Trained with sequence minibatches
-    /// (`PpoConfig`; see [`Policy::forward_sequence`]).
+    /// Width of a GRU beside the encoder: a recurrent policy (0, the default, is the paper's
+    /// feed-forward one). It sees the episode so far, not one frame: how fast a bot moves,
+    /// which way it turns. The heads read the GRU's state and the encoder's latent side by
+    /// side (`[h, z]`), so a warm start from a feed-forward agent keeps its policy exactly:
+    /// the heads' new columns for `h` start at zero (see [`crate::WarmStart`]). Trained with
+    /// sequence minibatches (`PpoConfig`; see [`Policy::forward_sequence`]).
     pub gru_hidden: i64,
     /// Frames the policy sees at once: the current observation and the `frame_stack − 1`
     /// before it in the episode (1, the default, is the paper's single frame). Each camera
@@ -752,7 +754,7 @@ impl Policy {
         let (memory, latent_dim) = if cfg.gru_hidden > 0 {
             (
                 Some(Gru::new(p / "memory", encoder_dim, cfg.gru_hidden)),
-                cfg.gru_hidden,
+                cfg.gru_hidden + encoder_dim,
             )
         } else {
             (None, encoder_dim)
@@ -789,7 +791,8 @@ impl Policy {
         self.kind
     }
 
-    /// Width of the encoder's latent (128 for stereo + LiDAR).
+    /// Width of what the heads read: the encoder's latent (128 for stereo + LiDAR), after
+    /// the GRU's state when the policy is recurrent.
     pub fn latent_dim(&self) -> i64 {
         self.latent_dim
     }
@@ -840,8 +843,9 @@ impl Policy {
     /// the recurrent state `state` `[E, gru_hidden]` before the first step, and the state
     /// after the last. `starts` `[steps·E]` is 1.0 where a row begins an episode: the state
     /// is zeroed there first. The encoder (almost all of the compute) runs once over all
-    /// rows; only the GRU steps through time. A feed-forward policy ignores `state` and
-    /// `starts` and gives `state` back.
+    /// rows; only the GRU steps through time, and the heads read each row's GRU state beside
+    /// its encoder latent. A feed-forward policy ignores `state` and `starts` and gives
+    /// `state` back.
     pub fn forward_sequence(
         &self,
         obs: &ObsTensors,
@@ -854,15 +858,17 @@ impl Policy {
             return (self.heads(&z), state.shallow_clone());
         };
         let envs = obs.len() / steps.max(1);
-        let z = z.to_kind(Kind::Float).view([steps, envs, -1]);
+        let z_steps = z.to_kind(Kind::Float).view([steps, envs, -1]);
         let keep = (starts.to_kind(Kind::Float) * -1.0 + 1.0).view([steps, envs, 1]);
         let mut h = state.shallow_clone();
         let mut outs = Vec::with_capacity(steps as usize);
         for t in 0..steps {
-            h = gru.step(&z.get(t), &(h * keep.get(t)));
+            h = gru.step(&z_steps.get(t), &(h * keep.get(t)));
             outs.push(h.shallow_clone());
         }
-        let out = self.heads(&to_compute(Tensor::cat(&outs, 0), self.compute));
+        let memory = to_compute(Tensor::cat(&outs, 0), self.compute);
+        let latent = z.to_kind(memory.kind());
+        let out = self.heads(&Tensor::cat(&[memory, latent], 1));
         (out, h)
     }
 

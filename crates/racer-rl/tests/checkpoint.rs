@@ -211,24 +211,31 @@ fn warm_start_grows_a_feed_forward_network_into_a_frame_stack_or_a_gru() {
     assert!(close(&run(&stack, &stacked), &want));
     assert_eq!(stack.iteration(), 0);
 
-    // A GRU: the encoder loads; the GRU and the heads that read it start fresh.
+    // A GRU: the encoder and heads load, the heads' first layers with zero weights on the
+    // GRU's state, so it acts as the checkpoint did whatever its fresh GRU computes; only
+    // the GRU starts fresh.
     let mut cfg = small_config(9);
     cfg.policy.gru_hidden = 16;
     let mut gru = Trainer::new(cfg, &spec, &act).unwrap();
+    assert!(
+        !close(&run(&gru, &newest), &want),
+        "a fresh GRU policy must differ, else the check says nothing"
+    );
     let fit = gru.warm_start(&json).unwrap();
-    assert!(fit.widened.is_empty());
-    for name in [
-        "memory.weight_ih",
-        "memory.bias_hh",
-        "actor.out.weight",
-        "critic.hidden.0.weight",
-    ] {
-        assert!(fit.fresh.iter().any(|n| n == name), "{name} not in {:?}", fit.fresh);
-    }
-    assert!(!fit.fresh.iter().any(|n| n.starts_with("encoder.")), "{:?}", fit.fresh);
+    assert_eq!(fit.widened, ["actor.hidden.0.weight", "critic.hidden.0.weight"]);
+    assert_eq!(
+        fit.fresh,
+        [
+            "memory.bias_hh",
+            "memory.bias_ih",
+            "memory.weight_hh",
+            "memory.weight_ih"
+        ]
+    );
+    assert!(close(&run(&gru, &newest), &want));
     let var = |t: &Trainer, name: &str| Vec::<f32>::try_from(t.var_store().variables()[name].flatten(0, -1)).unwrap();
     assert_eq!(var(&gru, "encoder.mlp.0.weight"), var(&ff, "encoder.mlp.0.weight"));
-    assert_ne!(var(&gru, "actor.out.weight"), var(&ff, "actor.out.weight"));
+    assert_eq!(var(&gru, "actor.out.weight"), var(&ff, "actor.out.weight"));
 
     // Shrinking is an error that says what: a GRU removed, frames dropped.
     let gru_json = gru.save_checkpoint(&dir, "gru", None).unwrap();

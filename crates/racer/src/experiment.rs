@@ -959,12 +959,59 @@ ppo.learning_rate = 1e-3
                     assert!(fit.fresh.is_empty(), "{:?}", fit.fresh);
                 }
                 _ => {
-                    assert!(fit.widened.is_empty(), "{:?}", fit.widened);
+                    // The heads read the GRU's state beside the latent: their first layers
+                    // widen with zeros, and only the GRU starts fresh.
+                    assert_eq!(fit.widened, ["actor.hidden.0.weight", "critic.hidden.0.weight"]);
                     assert!(fit.fresh.iter().any(|n| n == "memory.weight_hh"), "{:?}", fit.fresh);
-                    assert!(fit.fresh.iter().all(|n| !n.starts_with("encoder.")), "{:?}", fit.fresh);
+                    assert!(fit.fresh.iter().all(|n| n.starts_with("memory.")), "{:?}", fit.fresh);
                 }
             }
         }
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn gru_h2b_toml_is_the_recipes_head_to_bot_with_a_gru_that_starts_as_its_warm_start() {
+        use racer_rl::{Trainer, TrainerConfig};
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let dir = std::env::temp_dir().join(format!("racer-gru-h2b-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let rec = shipped_manifest("recommended.toml");
+        let trainer = |e: &Experiment| {
+            let shared = racer_sim::EnvShared::with_provider(&e.env, racer_python::PYTHON_REWARDS).unwrap();
+            let cfg = TrainerConfig {
+                ppo: e.ppo.clone(),
+                policy: e.policy.clone(),
+                seed: e.seed,
+                device: DeviceChoice::Cpu,
+            };
+            Trainer::new(cfg, shared.obs_spec(), &shared.action_space().spec()).unwrap()
+        };
+        // An untrained tt_vegas stands in for the recipe's trained one.
+        let ckpt = trainer(rec.get("tt_vegas").unwrap())
+            .save_checkpoint(&dir, "iter_000000", None)
+            .unwrap();
+        let text = std::fs::read_to_string(root.join("gru_h2b.toml")).unwrap();
+        let key = "init_from = \"runs/recommended/tt_vegas\"";
+        assert!(text.contains(key));
+        let text = text.replace(key, &format!("init_from = {:?}", ckpt.display().to_string()));
+        let m = Manifest::from_str(&text, &root.join("gru_h2b.toml").display().to_string()).unwrap();
+        assert_eq!(m.final_eval_episodes, rec.final_eval_episodes);
+        let [gru] = &m.experiments[..] else {
+            panic!("one experiment expected")
+        };
+        assert_eq!(gru.policy.gru_hidden, 128);
+        // Everything else is the control's: the recipe's head-to-bot stage.
+        let mut same = gru.clone();
+        let control = rec.get("h2b").unwrap();
+        same.name.clone_from(&control.name);
+        same.init_from.clone_from(&control.init_from);
+        same.policy.gru_hidden = control.policy.gru_hidden;
+        assert_eq!(&same, control);
+        // And it starts as the checkpoint: only the GRU is fresh.
+        let fit = trainer(gru).warm_start(&ckpt).unwrap();
+        assert_eq!(fit.widened, ["actor.hidden.0.weight", "critic.hidden.0.weight"]);
+        assert!(fit.fresh.iter().all(|n| n.starts_with("memory.")), "{:?}", fit.fresh);
         let _ = std::fs::remove_dir_all(dir);
     }
 

@@ -291,9 +291,9 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
                 println!("{}: warm start from {} (weights only)", exp.name, init.display());
                 if !fit.widened.is_empty() {
                     println!(
-                        "{}: widened for {} frames (older frames weighted 0): {}",
+                        "{}: widened, its new inputs (older frames, the GRU's state) weighted 0, so it \
+                         starts acting as the checkpoint: {}",
                         exp.name,
-                        exp.policy.frame_stack,
                         fit.widened.join(", ")
                     );
                 }
