@@ -267,6 +267,16 @@ const RACE_KEYS: &[(&str, &str)] = &[
 ];
 
 impl Experiment {
+    /// The learner's settings of this experiment: its PPO, network, seed and device.
+    pub fn trainer_config(&self) -> racer_rl::TrainerConfig {
+        racer_rl::TrainerConfig {
+            ppo: self.ppo.clone(),
+            policy: self.policy.clone(),
+            seed: self.seed,
+            device: self.device,
+        }
+    }
+
     /// Builds an experiment from a (merged) TOML table; errors cite `origin`'s file and the
     /// line of the offending key.
     pub fn from_table_in(table: &toml::Table, origin: &Origin) -> anyhow::Result<Self> {
@@ -912,7 +922,7 @@ ppo.learning_rate = 1e-3
 
     #[test]
     fn memory_h2b_toml_grows_one_feed_forward_agent_into_a_frame_stack_and_a_gru() {
-        use racer_rl::{Trainer, TrainerConfig, WarmStart};
+        use racer_rl::WarmStart;
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
         let dir = std::env::temp_dir().join(format!("racer-memory-h2b-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
@@ -920,17 +930,7 @@ ppo.learning_rate = 1e-3
         // stands in for the trained one the manifest starts from. (Its manifest's fast
         // agents train on a Python reward, checked when it is read.)
         let gen = Manifest::from_file(&root.join("generalization.toml")).unwrap();
-        let trainer = |e: &Experiment| {
-            let shared = racer_sim::EnvShared::with_provider(&e.env, racer_python::PYTHON_REWARDS).unwrap();
-            let cfg = TrainerConfig {
-                ppo: e.ppo.clone(),
-                policy: e.policy.clone(),
-                seed: e.seed,
-                device: DeviceChoice::Cpu,
-            };
-            Trainer::new(cfg, shared.obs_spec(), &shared.action_space().spec()).unwrap()
-        };
-        let tt = trainer(gen.get("gen_dr").unwrap());
+        let tt = untrained_trainer(gen.get("gen_dr").unwrap());
         let ckpt = tt.save_checkpoint(&dir, "iter_000000", None).unwrap();
         let text = std::fs::read_to_string(root.join("memory_h2b.toml")).unwrap();
         let key = "init_from = \"runs/generalization/gen_dr\"";
@@ -941,7 +941,7 @@ ppo.learning_rate = 1e-3
         assert_eq!(names, ["h2b_ff", "h2b_stack4", "h2b_gru"]);
         for e in &m.experiments {
             assert_eq!(e.race_type, Some(RaceType::HeadToBot), "{}", e.name);
-            let fit = trainer(e)
+            let fit = untrained_trainer(e)
                 .warm_start(&ckpt)
                 .unwrap_or_else(|err| panic!("{}: {err}", e.name));
             match e.name.as_str() {
@@ -972,23 +972,12 @@ ppo.learning_rate = 1e-3
 
     #[test]
     fn gru_h2b_toml_is_the_recipes_head_to_bot_with_a_gru_that_starts_as_its_warm_start() {
-        use racer_rl::{Trainer, TrainerConfig};
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
         let dir = std::env::temp_dir().join(format!("racer-gru-h2b-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let rec = shipped_manifest("recommended.toml");
-        let trainer = |e: &Experiment| {
-            let shared = racer_sim::EnvShared::with_provider(&e.env, racer_python::PYTHON_REWARDS).unwrap();
-            let cfg = TrainerConfig {
-                ppo: e.ppo.clone(),
-                policy: e.policy.clone(),
-                seed: e.seed,
-                device: DeviceChoice::Cpu,
-            };
-            Trainer::new(cfg, shared.obs_spec(), &shared.action_space().spec()).unwrap()
-        };
         // An untrained tt_vegas stands in for the recipe's trained one.
-        let ckpt = trainer(rec.get("tt_vegas").unwrap())
+        let ckpt = untrained_trainer(rec.get("tt_vegas").unwrap())
             .save_checkpoint(&dir, "iter_000000", None)
             .unwrap();
         let text = std::fs::read_to_string(root.join("gru_h2b.toml")).unwrap();
@@ -1009,10 +998,20 @@ ppo.learning_rate = 1e-3
         same.policy.gru_hidden = control.policy.gru_hidden;
         assert_eq!(&same, control);
         // And it starts as the checkpoint: only the GRU is fresh.
-        let fit = trainer(gru).warm_start(&ckpt).unwrap();
+        let fit = untrained_trainer(gru).warm_start(&ckpt).unwrap();
         assert_eq!(fit.widened, ["actor.hidden.0.weight", "critic.hidden.0.weight"]);
         assert!(fit.fresh.iter().all(|n| n.starts_with("memory.")), "{:?}", fit.fresh);
         let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// A fresh trainer for experiment `e`'s network, on the CPU: what a warm start fits into.
+    fn untrained_trainer(e: &Experiment) -> racer_rl::Trainer {
+        let shared = racer_sim::EnvShared::with_provider(&e.env, racer_python::PYTHON_REWARDS).unwrap();
+        let cfg = racer_rl::TrainerConfig {
+            device: DeviceChoice::Cpu,
+            ..e.trainer_config()
+        };
+        racer_rl::Trainer::new(cfg, shared.obs_spec(), &shared.action_space().spec()).unwrap()
     }
 
     /// A manifest the project ships in `configs/`.

@@ -33,7 +33,7 @@ use crate::run_lock::RunLock;
 use crate::simtrace::TrainingTraces;
 use anyhow::{bail, Context};
 use racer_rl::run::{run, EnvFactory, RunOptions};
-use racer_rl::{MetricsLogger, Trainer, TrainerConfig};
+use racer_rl::{MetricsLogger, Trainer};
 use racer_sim::scenario::{evaluation_config, evaluation_env, EvalProtocol, Venue};
 use racer_sim::EnvShared;
 use racer_sim::VecEnv;
@@ -161,12 +161,7 @@ pub fn train_stage(exp: &Experiment, init: Option<&Path>, dir: &Path, resume: bo
         racer_rl::files::remove_temporaries(d)?;
     }
     let latest = racer_rl::checkpoint::latest_in(&ckdir)?;
-    let trainer_config = TrainerConfig {
-        ppo: exp.ppo.clone(),
-        policy: exp.policy.clone(),
-        seed: exp.seed,
-        device: exp.device,
-    };
+    let trainer_config = exp.trainer_config();
     if resume && done_path.is_file() {
         // A finished stage is done unless the config now asks for more iterations; a
         // config that differs otherwise is refused as for any resume.
