@@ -282,10 +282,15 @@ struct Conv {
 }
 
 impl Conv {
+    /// Whether a batch of `rows` runs channels-last.
+    fn runs_channels_last(&self, rows: i64) -> bool {
+        self.two_d && self.channels_last && rows >= CHANNELS_LAST_MIN_BATCH
+    }
+
     fn forward(&self, x: &Tensor, k: Option<Kind>) -> Tensor {
         let (w, b) = cast(&self.ws, self.bs.as_ref(), k);
         let s = self.stride;
-        if self.two_d && self.channels_last && x.size()[0] >= CHANNELS_LAST_MIN_BATCH {
+        if self.runs_channels_last(x.size()[0]) {
             channels_last(x).conv2d(&channels_last(&w), b.as_ref(), [s, s], [0, 0], [1, 1], 1)
         } else if self.two_d {
             x.conv2d(&w, b.as_ref(), [s, s], [0, 0], [1, 1], 1)
@@ -348,6 +353,29 @@ fn lin(x: &Tensor, l: &nn::Linear, k: Option<Kind>) -> Tensor {
     x.linear(&w, b.as_ref())
 }
 
+/// A camera's u8 frames `[B, C, H, W]` as the CNN's input: scaled from 0–255 to [0, 1] (the
+/// paper's pitfall), in the compute kind, laid out channels-last when the first conv runs so.
+///
+/// One pass from u8: converting the whole stereo pair to float, dividing it, and then
+/// copying each eye into the conv's layout took three passes over a 39 MB float tensor per
+/// 256-row minibatch (docs/benchmarks.md, "Where the time goes"). Here each eye's strided u8
+/// view is converted straight into a tensor of the conv's layout (then the channels-last
+/// permute in [`Conv::forward`] is free) and divided in place; the values are the same as
+/// before, bit for bit. For one channel the layout is only strides, but they still choose
+/// oneDNN's kernel: without them the first conv's backward took the slower plain path.
+fn scaled_image(frames_u8: &Tensor, channels_last: bool, k: Option<Kind>) -> Tensor {
+    let (b, c, h, w) = frames_u8.size4().expect("camera frames are [B, C, H, W]");
+    let opts = (Kind::Float, frames_u8.device());
+    let mut x = if channels_last {
+        Tensor::empty([b, h, w, c], opts).permute([0, 3, 1, 2])
+    } else {
+        Tensor::empty([b, c, h, w], opts)
+    };
+    x.copy_(frames_u8);
+    let _ = x.g_div_scalar_(255.0);
+    to_compute(x, k)
+}
+
 fn to_compute(x: Tensor, k: Option<Kind>) -> Tensor {
     match k {
         Some(k) => x.to_kind(k),
@@ -387,8 +415,10 @@ impl CameraCnn {
             ),
         }
     }
-    fn forward(&self, x: &Tensor, k: Option<Kind>) -> Tensor {
-        self.conv2.forward(&self.conv1.forward(x, k).relu(), k).relu()
+    /// `frames_u8`: the eye's u8 frames `[B, C, H, W]`, any strides.
+    fn forward(&self, frames_u8: &Tensor, k: Option<Kind>) -> Tensor {
+        let x = scaled_image(frames_u8, self.conv1.runs_channels_last(frames_u8.size()[0]), k);
+        self.conv2.forward(&self.conv1.forward(&x, k).relu(), k).relu()
     }
 }
 
@@ -460,26 +490,18 @@ impl CameraBranch {
         let b = u8_buf.size()[0];
         let [c, h, w] = self.shape;
         let f = self.frames;
-        // The paper's pitfall: scale 0–255 to [0, 1] before the CNN. `[B, frames, c, h, w]`.
-        let img = to_compute(
-            part_frames(u8_buf, &self.part, f)
-                .reshape([b, f, c, h, w])
-                .to_kind(Kind::Float)
-                / 255.0,
-            k,
-        );
+        let img_u8 = part_frames(u8_buf, &self.part, f).reshape([b, f, c, h, w]);
         // Each eye sees its own frames as channels; so does the front camera's grey CNN.
         let maps: Vec<Tensor> = if self.eyes.len() == 2 {
             (0..2)
-                .map(|e| self.eyes[e as usize].forward(&img.select(2, e), k))
+                .map(|e| self.eyes[e as usize].forward(&img_u8.select(2, e), k))
                 .collect()
         } else {
-            vec![self.eyes[0].forward(&img.view([b, f * c, h, w]), k)]
+            vec![self.eyes[0].forward(&img_u8.view([b, f * c, h, w]), k)]
         };
-        let x = if maps.len() == 1 {
-            maps.into_iter().next().unwrap_or_else(|| img.shallow_clone())
-        } else {
-            Tensor::cat(&maps, 1)
+        let x = match maps.as_slice() {
+            [one] => one.shallow_clone(),
+            _ => Tensor::cat(&maps, 1),
         };
         lin(&self.fuse.forward(&x, k).relu().flatten(1, -1), &self.proj, k).relu()
     }
