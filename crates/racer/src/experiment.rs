@@ -889,6 +889,35 @@ ppo.learning_rate = 1e-3
         assert_eq!((actions.len(), speeds), (15, vec![1.5, 2.5, 3.5]));
     }
 
+    /// How far apart two built-in tracks' circuits are, wherever each file places it: the
+    /// mean distance from `a`'s centreline waypoints to `b`'s centreline, both centred on
+    /// their mean waypoint.
+    fn centreline_distance(a: &str, b: &str) -> f64 {
+        let centred = |name: &str| {
+            let rows = racer_sim::track::builtin_track_rows(name).unwrap();
+            let n = rows.len() as f64;
+            let (mx, my) = rows.iter().fold((0.0, 0.0), |(x, y), r| (x + r[0] / n, y + r[1] / n));
+            rows.iter().map(|r| (r[0] - mx, r[1] - my)).collect::<Vec<_>>()
+        };
+        let (pa, pb) = (centred(a), centred(b));
+        let to_segment = |p: (f64, f64), s: (f64, f64), e: (f64, f64)| {
+            let (dx, dy) = (e.0 - s.0, e.1 - s.1);
+            let len2 = dx * dx + dy * dy;
+            let t = if len2 > 0.0 {
+                (((p.0 - s.0) * dx + (p.1 - s.1) * dy) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            (p.0 - s.0 - t * dx).hypot(p.1 - s.1 - t * dy)
+        };
+        let nearest = |p: (f64, f64)| {
+            pb.windows(2)
+                .map(|w| to_segment(p, w[0], w[1]))
+                .fold(f64::INFINITY, f64::min)
+        };
+        pa.iter().map(|&p| nearest(p)).sum::<f64>() / pa.len() as f64
+    }
+
     #[test]
     fn generalization_toml_holds_out_its_final_evaluation_tracks_and_every_cell_builds() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/generalization.toml");
@@ -899,8 +928,21 @@ ppo.learning_rate = 1e-3
             training.extend(e.env.extra_world_names.iter().map(String::as_str));
         }
         assert!(m.final_eval_tracks.len() >= 20, "{:?}", m.final_eval_tracks);
+        // Not a training track under another name either: the simapp ships one circuit as
+        // several tracks (directions, floors, road widths), and their centrelines lie within
+        // 0.1 m of each other; distinct circuits lie 0.4 m and more apart.
+        let same_circuit = 0.25;
+        assert!(
+            centreline_distance("2024_reinvent_champ_cw", "2022_summit_speedway") < same_circuit,
+            "the measure must see a narrower copy of a circuit as the same circuit"
+        );
+        assert!(centreline_distance("reinvent_wood", "reInvent2019_wide") < same_circuit);
         for t in &m.final_eval_tracks {
             assert!(!training.contains(&t.as_str()), "{t} is a training track");
+            for tr in &training {
+                let d = centreline_distance(t, tr);
+                assert!(d > same_circuit, "{t} is {tr}'s circuit ({d:.2} m apart)");
+            }
         }
         // The final evaluation's env of every cell builds: randomisation included (a road
         // wider than a track's borders allow would fail only after hours of training).
