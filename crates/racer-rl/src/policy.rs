@@ -1049,6 +1049,31 @@ mod tests {
     /// unlucky weights a ReLU input within rounding of 0 flips and moves one bias gradient
     /// by more (once 7e-3, unseeded).
     #[test]
+    fn camera_input_is_each_eye_over_255_in_the_first_convs_layout() {
+        // One eye of a stereo batch `[B, frames, 2, H, W]` is a strided view: its
+        // conversion must give the values the whole pair's `to_kind / 255` gave, bit for
+        // bit, and channels-last strides when the conv runs so (they pick oneDNN's kernel).
+        let pair = Tensor::randint(256, [4, 3, 2, 5, 6], (Kind::Uint8, tch::Device::Cpu));
+        let reference = pair.to_kind(Kind::Float) / 255.0;
+        for eye in 0..2 {
+            let view = pair.select(2, eye);
+            let want = reference.select(2, eye);
+            for channels_last in [false, true] {
+                let x = scaled_image(&view, channels_last, None);
+                assert!(x.equal(&want), "eye {eye}, channels_last {channels_last}");
+                let (c_stride, w_stride) = (x.stride()[1], x.stride()[3]);
+                if channels_last {
+                    assert_eq!((c_stride, w_stride), (1, 3), "NHWC strides: {:?}", x.stride());
+                } else {
+                    assert!(x.is_contiguous(), "{:?}", x.stride());
+                }
+            }
+        }
+        let bf16 = scaled_image(&pair.select(2, 0), true, Some(Kind::BFloat16));
+        assert_eq!(bf16.kind(), Kind::BFloat16);
+    }
+
+    #[test]
     fn conv_layouts_agree() {
         for (stereo, front) in [(true, false), (false, true)] {
             let spec = deepracer_spec(stereo, front, true);
