@@ -363,9 +363,13 @@ fn lin(x: &Tensor, l: &nn::Linear, k: Option<Kind>) -> Tensor {
 /// permute in [`Conv::forward`] is free) and divided in place; the values are the same as
 /// before, bit for bit. For one channel the layout is only strides, but they still choose
 /// oneDNN's kernel: without them the first conv's backward took the slower plain path.
+///
+/// In bf16 the tensor is bf16 from the start: 0–255 are exact in bf16, and libtorch divides
+/// bf16 in float and rounds once, so this is the float quotient rounded to bf16, as a cast
+/// after the division gave, without the float tensor.
 fn scaled_image(frames_u8: &Tensor, channels_last: bool, k: Option<Kind>) -> Tensor {
     let (b, c, h, w) = frames_u8.size4().expect("camera frames are [B, C, H, W]");
-    let opts = (Kind::Float, frames_u8.device());
+    let opts = (k.unwrap_or(Kind::Float), frames_u8.device());
     let mut x = if channels_last {
         Tensor::empty([b, h, w, c], opts).permute([0, 3, 1, 2])
     } else {
@@ -373,7 +377,7 @@ fn scaled_image(frames_u8: &Tensor, channels_last: bool, k: Option<Kind>) -> Ten
     };
     x.copy_(frames_u8);
     let _ = x.g_div_scalar_(255.0);
-    to_compute(x, k)
+    x
 }
 
 fn to_compute(x: Tensor, k: Option<Kind>) -> Tensor {
@@ -1042,12 +1046,6 @@ mod tests {
         );
     }
 
-    /// Channels-last and plain convolutions are the same function of the same parameters:
-    /// outputs and every gradient agree to float summation order (relative 1e-4; seen: 1.7e-6
-    /// here, at most 2.3e-6 over seeds 1–5 at batch 6), on the stereo pair and on the
-    /// front camera's branch, at the smallest batch that runs channels-last. Seeded: with
-    /// unlucky weights a ReLU input within rounding of 0 flips and moves one bias gradient
-    /// by more (once 7e-3, unseeded).
     #[test]
     fn camera_input_is_each_eye_over_255_in_the_first_convs_layout() {
         // One eye of a stereo batch `[B, frames, 2, H, W]` is a strided view: its
@@ -1069,10 +1067,20 @@ mod tests {
                 }
             }
         }
-        let bf16 = scaled_image(&pair.select(2, 0), true, Some(Kind::BFloat16));
+        // In bf16, straight from u8: every grey level as the float quotient rounded to bf16.
+        let levels = Tensor::arange(256, (Kind::Uint8, tch::Device::Cpu)).view([1, 1, 1, 256]);
+        let bf16 = scaled_image(&levels.expand([32, 1, 2, 256], false), true, Some(Kind::BFloat16));
+        let want = (levels.to_kind(Kind::Float) / 255.0).to_kind(Kind::BFloat16);
         assert_eq!(bf16.kind(), Kind::BFloat16);
+        assert!(bf16.equal(&want.expand([32, 1, 2, 256], false)));
     }
 
+    /// Channels-last and plain convolutions are the same function of the same parameters:
+    /// outputs and every gradient agree to float summation order (relative 1e-4; seen: 1.7e-6
+    /// here, at most 2.3e-6 over seeds 1–5 at batch 6), on the stereo pair and on the
+    /// front camera's branch, at the smallest batch that runs channels-last. Seeded: with
+    /// unlucky weights a ReLU input within rounding of 0 flips and moves one bias gradient
+    /// by more (once 7e-3, unseeded).
     #[test]
     fn conv_layouts_agree() {
         for (stereo, front) in [(true, false), (false, true)] {

@@ -890,32 +890,22 @@ ppo.learning_rate = 1e-3
     }
 
     /// How far apart two built-in tracks' circuits are, wherever each file places it: the
-    /// mean distance from `a`'s centreline waypoints to `b`'s centreline, both centred on
-    /// their mean waypoint.
+    /// mean distance from `a`'s centreline waypoints to `b`'s centreline (the track's own
+    /// projection), with `a` moved so that both mean waypoints coincide.
     fn centreline_distance(a: &str, b: &str) -> f64 {
-        let centred = |name: &str| {
-            let rows = racer_sim::track::builtin_track_rows(name).unwrap();
-            let n = rows.len() as f64;
-            let (mx, my) = rows.iter().fold((0.0, 0.0), |(x, y), r| (x + r[0] / n, y + r[1] / n));
-            rows.iter().map(|r| (r[0] - mx, r[1] - my)).collect::<Vec<_>>()
+        use racer_sim::geometry::Vec2;
+        use racer_sim::track::{LoadOptions, Track};
+        let load = |name: &str| Track::builtin(name, LoadOptions::default()).unwrap();
+        let (ta, tb) = (load(a), load(b));
+        let mean = |t: &Track| {
+            let n = t.waypoints().len() as f64;
+            t.waypoints()
+                .iter()
+                .fold(Vec2::new(0.0, 0.0), |m, p| m + Vec2::new(p[0] / n, p[1] / n))
         };
-        let (pa, pb) = (centred(a), centred(b));
-        let to_segment = |p: (f64, f64), s: (f64, f64), e: (f64, f64)| {
-            let (dx, dy) = (e.0 - s.0, e.1 - s.1);
-            let len2 = dx * dx + dy * dy;
-            let t = if len2 > 0.0 {
-                (((p.0 - s.0) * dx + (p.1 - s.1) * dy) / len2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            (p.0 - s.0 - t * dx).hypot(p.1 - s.1 - t * dy)
-        };
-        let nearest = |p: (f64, f64)| {
-            pb.windows(2)
-                .map(|w| to_segment(p, w[0], w[1]))
-                .fold(f64::INFINITY, f64::min)
-        };
-        pa.iter().map(|&p| nearest(p)).sum::<f64>() / pa.len() as f64
+        let shift = mean(&tb) - mean(&ta);
+        let on_b = |p: &[f64; 2]| tb.center().project(Vec2::new(p[0], p[1]) + shift).dist;
+        ta.waypoints().iter().map(on_b).sum::<f64>() / ta.waypoints().len() as f64
     }
 
     #[test]
